@@ -1,0 +1,1 @@
+"""Pure numpy core of DeFT-Net: nothing in this package imports ``bpy``."""
