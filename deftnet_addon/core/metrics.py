@@ -1,0 +1,21 @@
+"""Per-frame MPJPE."""
+import numpy as np
+
+
+def mpjpe_per_frame(pred, target):
+    """Mean per-joint position error per future frame.
+
+    pred, target: (W, T, J, 3) (any unit; mm in this project). Returns (T,): for each
+    frame the mean over windows and joints of the Euclidean joint error.
+    """
+    pred = np.asarray(pred, dtype=np.float64)
+    target = np.asarray(target, dtype=np.float64)
+    if pred.shape != target.shape:
+        raise ValueError(f"shape mismatch {pred.shape} vs {target.shape}")
+    return np.linalg.norm(pred - target, axis=-1).mean(axis=(0, 2))
+
+
+def mpjpe_per_window(pred, target):
+    """(W, T): per-window, per-frame MPJPE (mean over joints)."""
+    return np.linalg.norm(np.asarray(pred, np.float64) - np.asarray(target, np.float64),
+                          axis=-1).mean(axis=-1)
