@@ -1,0 +1,30 @@
+"""Shared helpers of the test suite: the installed package, data locations, scene set-up."""
+import importlib
+import os
+
+import bpy
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PKG = "bl_ext.user_default.deftnet"
+SAMPLE_RIGS = os.path.join(ROOT, "sample_rigs")
+MOCAP = os.environ.get("DEFTNET_MOCAP",
+                       os.path.join(os.path.dirname(ROOT), "shared", "data", "mocap"))
+
+
+def installed(name=""):
+    """A module of the installed extension, e.g. ``installed("core.retime")``."""
+    return importlib.import_module(f"{PKG}.{name}" if name else PKG)
+
+
+def import_bvh(path):
+    """Import a BVH with Blender's importer into the current scene; return the armature."""
+    bpy.ops.import_anim.bvh(filepath=path, update_scene_fps=True, update_scene_duration=True)
+    return bpy.context.active_object
+
+
+def activate(obj):
+    """Make ``obj`` the only selected, active object."""
+    for other in bpy.context.view_layer.objects:
+        other.select_set(False)
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj

@@ -1,0 +1,1 @@
+"""The thin Blender layer: animation I/O, properties, operators, panels, ghosts, rendering."""

@@ -1,0 +1,163 @@
+"""Operators for foot contacts and periodic retiming (thin shells over ``pipeline``)."""
+import bpy
+
+from ..core.contacts import ContactError
+from ..core.retime import RetimeError
+from ..core.skeleton import MappingError
+from . import anim_io, markers, pipeline
+from .anim_io import AnimIOError
+from .properties import PERIOD_MODE_ITEMS
+
+USER_ERRORS = (AnimIOError, ContactError, RetimeError, MappingError)
+
+
+def active_armature_action(context):
+    """``(armature, action)`` of the active object; raises AnimIOError with a clear message."""
+    obj = context.active_object
+    if obj is None or obj.type != 'ARMATURE':
+        raise AnimIOError("select an armature first")
+    action = obj.animation_data.action if obj.animation_data else None
+    if action is None:
+        raise AnimIOError(f"armature {obj.name!r} has no active action")
+    return obj, action
+
+
+class _ArmatureActionOperator:
+    """Shared poll and error reporting: subclasses implement ``run(context, obj, action)``."""
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return obj is not None and obj.type == 'ARMATURE'
+
+    def execute(self, context):
+        try:
+            obj, action = active_armature_action(context)
+            return self.run(context, obj, action)
+        except USER_ERRORS as err:
+            self.report({'ERROR'}, str(err))
+            return {'CANCELLED'}
+
+
+class DEFTNET_OT_mark_contact(_ArmatureActionOperator, bpy.types.Operator):
+    """Mark the current frame as a right-foot contact (heel strike)"""
+    bl_idname = "deftnet.mark_contact"
+    bl_label = "Mark Contact"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def run(self, context, obj, action):
+        frame = context.scene.frame_current
+        first, last = anim_io.action_frame_range(action)
+        if not first <= frame <= last:
+            raise ContactError(f"frame {frame} is outside the action's frames {first}-{last}")
+        existing = markers.get_contacts(action)
+        if frame in existing:
+            self.report({'WARNING'}, f"frame {frame} is already a contact")
+            return {'CANCELLED'}
+        markers.set_contacts(action, list(existing) + [frame])
+        self.report({'INFO'}, f"contact marked at frame {frame}")
+        return {'FINISHED'}
+
+
+class DEFTNET_OT_remove_contact(_ArmatureActionOperator, bpy.types.Operator):
+    """Remove the right-foot contact at a frame (default: the current frame)"""
+    bl_idname = "deftnet.remove_contact"
+    bl_label = "Remove Contact"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    frame: bpy.props.IntProperty(name="Frame", default=-1,
+                                 description="Contact frame to remove; -1 for the current frame")
+
+    def run(self, context, obj, action):
+        frame = context.scene.frame_current if self.frame < 0 else self.frame
+        existing = list(markers.get_contacts(action))
+        if frame not in existing:
+            raise ContactError(f"no contact at frame {frame}")
+        existing.remove(frame)
+        markers.set_contacts(action, existing)
+        return {'FINISHED'}
+
+
+class DEFTNET_OT_clear_contacts(_ArmatureActionOperator, bpy.types.Operator):
+    """Remove every right-foot contact of the active action"""
+    bl_idname = "deftnet.clear_contacts"
+    bl_label = "Clear Contacts"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def run(self, context, obj, action):
+        markers.set_contacts(action, [])
+        return {'FINISHED'}
+
+
+class DEFTNET_OT_detect_contacts(_ArmatureActionOperator, bpy.types.Operator):
+    """Detect right-foot heel strikes from the foot's trajectory and mark them"""
+    bl_idname = "deftnet.detect_contacts"
+    bl_label = "Detect Contacts"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def run(self, context, obj, action):
+        wm = context.window_manager
+        wm.progress_begin(0, 1)
+        try:
+            frames = pipeline.detect(obj, action, obj.deftnet.foot_bone)
+        finally:
+            wm.progress_end()
+        if len(frames) == 0:
+            raise ContactError("no right-foot contacts found; mark them by hand")
+        markers.set_contacts(action, frames)
+        self.report({'INFO'}, f"{len(frames)} contacts detected")
+        return {'FINISHED'}
+
+
+class DEFTNET_OT_jump_to_contact(_ArmatureActionOperator, bpy.types.Operator):
+    """Set the current frame to a contact"""
+    bl_idname = "deftnet.jump_to_contact"
+    bl_label = "Jump to Contact"
+
+    frame: bpy.props.IntProperty(name="Frame")
+
+    def run(self, context, obj, action):
+        context.scene.frame_set(self.frame)
+        return {'FINISHED'}
+
+
+class DEFTNET_OT_retime(_ArmatureActionOperator, bpy.types.Operator):
+    """Resample every contact-to-contact cycle to one period into a new action"""
+    bl_idname = "deftnet.retime"
+    bl_label = "Make Periodic"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    period_mode: bpy.props.EnumProperty(name="Period", items=PERIOD_MODE_ITEMS, default='MEDIAN')
+    period: bpy.props.FloatProperty(name="Frames", default=30.0, soft_min=2.0)
+    bpm: bpy.props.FloatProperty(name="BPM", default=120.0, soft_min=1.0)
+    beats_per_cycle: bpy.props.FloatProperty(name="Beats per Cycle", default=2.0, soft_min=0.5)
+    in_place: bpy.props.BoolProperty(name="In Place", default=False)
+    loop: bpy.props.BoolProperty(name="Seamless Loop", default=False)
+
+    def invoke(self, context, event):
+        settings = context.scene.deftnet
+        for name in ("period_mode", "period", "bpm", "beats_per_cycle", "in_place", "loop"):
+            setattr(self, name, getattr(settings, name))
+        return self.execute(context)
+
+    def run(self, context, obj, action):
+        wm = context.window_manager
+        wm.progress_begin(0.0, 1.0)
+        try:
+            new_action, slot, result = pipeline.retime(
+                obj, action, self.period_mode, period=self.period, bpm=self.bpm,
+                beats_per_cycle=self.beats_per_cycle, in_place=self.in_place, loop=self.loop,
+                progress=wm.progress_update)
+        finally:
+            wm.progress_end()
+        anim_io.assign_action(obj, new_action, slot)
+        scene = context.scene
+        scene.frame_start, scene.frame_end = int(result.contacts[0]), int(result.contacts[-1])
+        self.report({'INFO'}, f"{new_action.name}: {len(result.contacts) - 1} cycles of "
+                              f"{result.period:.3g} frames")
+        return {'FINISHED'}
+
+
+classes = (DEFTNET_OT_mark_contact, DEFTNET_OT_remove_contact, DEFTNET_OT_clear_contacts,
+           DEFTNET_OT_detect_contacts, DEFTNET_OT_jump_to_contact, DEFTNET_OT_retime)
+register, unregister = bpy.utils.register_classes_factory(classes)

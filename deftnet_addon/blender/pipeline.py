@@ -1,0 +1,93 @@
+"""Contact detection and retiming on Blender armatures: the steps shared by the operators
+and the headless batch script."""
+import numpy as np
+
+from ..core import contacts as core_contacts
+from ..core import retime as core_retime
+from ..core import skeleton
+from ..core.motion import joint_positions
+from . import anim_io, markers
+
+
+def armature_up(obj):
+    """Up axis of world space expressed in the armature's space."""
+    inv = np.linalg.inv(np.array(obj.matrix_world)[:3, :3])
+    up = inv @ np.array([0.0, 0.0, 1.0])
+    return up / np.linalg.norm(up)
+
+
+def foot_bones(obj, foot_override=""):
+    """(foot, toe-or-None, hip-or-None) bone names of the right leg of armature ``obj``."""
+    names = [b.name for b in obj.data.bones]
+    foot = skeleton.find_bone(names, "ankle_r", foot_override or None)
+    bone = obj.data.bones[foot]
+    toe = next((c.name for c in bone.children), None)
+    if toe is None:
+        try:
+            toe = skeleton.find_bone(names, "toe_r")
+        except skeleton.MappingError:
+            toe = None
+    try:
+        hip = skeleton.find_bone(names, "hip_r")
+    except skeleton.MappingError:
+        hip = None
+    return foot, toe, hip
+
+
+def leg_length(obj, foot, hip):
+    """Rest length from hip to ankle (falls back to the foot's parent chain)."""
+    bones = obj.data.bones
+    head = lambda n: np.array(bones[n].head_local)
+    if hip is None:
+        parent = bones[foot].parent
+        hip = parent.parent.name if parent is not None and parent.parent is not None else None
+    if hip is None:
+        return None
+    return float(np.linalg.norm(head(foot) - head(hip)))
+
+
+def detect(obj, action=None, foot_override=""):
+    """Detected right-foot contact frames of ``action`` on armature ``obj``."""
+    motion, _ = anim_io.read_motion(obj, action)
+    foot, toe, hip = foot_bones(obj, foot_override)
+    heads, tails = joint_positions(motion, tails=True)
+    toe_pos = tails[:, motion.bone_index(foot)] if toe is None else heads[:, motion.bone_index(toe)]
+    found = core_contacts.detect_contacts(
+        heads[:, motion.bone_index(foot)], toe_pos, fps=motion.fps, up=armature_up(obj),
+        leg_length=leg_length(obj, foot, hip))
+    return (found + motion.frame_start).astype(np.int64)
+
+
+def root_index(motion):
+    """Index of the bone carrying root motion: the first bone whose location is animated."""
+    moving = np.flatnonzero(np.ptp(motion.locations, axis=0).max(axis=1) > 1e-9)
+    return int(moving[0]) if len(moving) else int(np.flatnonzero(motion.parents < 0)[0])
+
+
+def retime(obj, action, period_mode="MEDIAN", period=None, bpm=None, beats_per_cycle=2.0,
+           in_place=False, loop=False, name=None, progress=None):
+    """Write a new periodic action from ``action``'s contacts; the source stays untouched.
+
+    progress: optional callable taking a fraction 0..1.
+    Returns ``(new_action, slot, result)`` with ``result`` a :class:`core.retime.RetimeResult`.
+    """
+    report = progress or (lambda fraction: None)
+    contacts = markers.get_contacts(action)
+    first, last = anim_io.action_frame_range(action)
+    core_contacts.validate_contacts(contacts, first, last)
+    motion, animated = anim_io.read_motion(obj, action)
+    p = core_retime.resolve_period(contacts, period_mode, frames=period, bpm=bpm,
+                                   beats_per_cycle=beats_per_cycle, fps=motion.fps)
+    report(0.4)
+    root = root_index(motion)
+    result = core_retime.retime_motion(motion, contacts, p, in_place=in_place, loop=loop,
+                                       root=root, up=armature_up(obj))
+    report(0.7)
+    new_action, slot = anim_io.write_action(
+        obj, result.motion, animated, name or f"{action.name}.periodic",
+        cyclic=loop, offset_bone=None if in_place else motion.bone_names[root])
+    markers.set_contacts(new_action, result.contacts)
+    new_action["deftnet_source"] = action.name
+    new_action["deftnet_period"] = float(p)
+    report(1.0)
+    return new_action, slot, result

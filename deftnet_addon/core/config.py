@@ -1,0 +1,29 @@
+"""Reading the predictors' constants (``models/models.json``): nothing is hard-coded twice."""
+import json
+import os
+
+MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
+CONFIG_NAME = "models.json"
+
+
+class ModelConfigError(ValueError):
+    """A missing or unreadable model configuration."""
+
+
+def load_config(model_dir=None):
+    """The parsed ``models.json`` of ``model_dir`` (default: the shipped models)."""
+    path = os.path.join(model_dir or MODELS_DIR, CONFIG_NAME)
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            cfg = json.load(fh)
+    except FileNotFoundError:
+        raise ModelConfigError(f"model configuration not found: {path}") from None
+    except (OSError, ValueError) as exc:
+        raise ModelConfigError(f"model configuration {path} is unreadable: {exc}") from None
+    cfg["_dir"] = os.path.dirname(os.path.abspath(path))
+    return cfg
+
+
+def history_shift(model_cfg, period):
+    """Frames between a pose and its dual-window partner: round(cycles * period) + offset."""
+    return int(round(model_cfg.get("period_cycles", 1) * float(period))) + int(model_cfg.get("offset", 0))

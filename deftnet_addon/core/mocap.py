@@ -1,0 +1,100 @@
+"""Mocap clips for training and evaluation: BVH -> canonical 25 fps positions, contacts, period.
+
+A clip's positions are Y-up millimetres at the model rate, start-aligned (sample 0 is the
+source's first frame). The re-timed variant comes from :func:`.retime.retime_motion` on
+contacts found by :func:`.contacts.detect_contacts` (never a second retimer): every
+contact-to-contact cycle lasts the clip's median cycle, frames outside the first and last
+contact are dropped.
+"""
+import fnmatch
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .bvh import read_bvh
+from .contacts import detect_contacts
+from .features import canonical_positions, resample, world_to_yup_mm
+from .period import estimate_period, period_from_contacts
+from .retime import resolve_period, retime_motion
+from .skeleton import CANONICAL_JOINTS
+
+_J = {name: i for i, name in enumerate(CANONICAL_JOINTS)}
+
+
+@dataclass
+class Clip:
+    """One motion at the model rate: positions (F, J, 3) Y-up mm, period in model frames."""
+    name: str
+    positions: np.ndarray
+    period: float
+    period_source: str
+    contacts: np.ndarray
+    source_fps: float
+    retimed: bool = False
+
+
+def right_foot_contacts(positions, fps, up=(0.0, 1.0, 0.0)):
+    """Right-foot contact sample indices of canonical positions (F, J, 3)."""
+    leg = float(np.median(np.linalg.norm(positions[:, _J["hip_r"]] - positions[:, _J["ankle_r"]],
+                                         axis=-1)))
+    return np.asarray(detect_contacts(positions[:, _J["ankle_r"]], positions[:, _J["toe_r"]],
+                                      fps, up=up, leg_length=leg), dtype=np.int64)
+
+
+def load_bvh_clip(path, model_fps=25.0, retimed=False, unit_to_mm=10.0):
+    """Read a Y-up BVH into a :class:`Clip` (re-timed on detected contacts if ``retimed``).
+
+    Raises ValueError when a re-timed clip is asked for and fewer than two contacts exist.
+    """
+    motion = read_bvh(path)
+    world = canonical_positions(motion)
+    contacts = right_foot_contacts(world, motion.fps)
+    name = os.path.basename(path)
+    if retimed:
+        if len(contacts) < 2:
+            raise ValueError(f"{name}: fewer than two right-foot contacts, cannot re-time")
+        period_src = resolve_period(contacts.astype(np.float64))
+        result = retime_motion(motion, contacts.astype(np.float64), period_src,
+                               up=(0.0, 1.0, 0.0))
+        world = canonical_positions(result.motion)
+        contacts = np.asarray(result.contacts, np.float64) - result.contacts[0]
+        period, source = period_src * model_fps / motion.fps, "retimed"
+    else:
+        period = period_from_contacts(contacts, motion.fps, model_fps)
+        source = "contacts"
+    pos = world_to_yup_mm(resample(world, motion.fps, model_fps, end_aligned=False),
+                          1, unit_to_mm)
+    if period is None:
+        period, _ = estimate_period(pos, model_fps)
+        source = "estimated"
+    return Clip(name, pos, float(period) if period else float("nan"), source,
+                np.asarray(contacts, np.float64) * model_fps / motion.fps, motion.fps, retimed)
+
+
+def list_bvh(root):
+    """Sorted relative paths of the .bvh files under ``root``."""
+    out = []
+    for folder, _, files in os.walk(root):
+        for f in files:
+            if f.lower().endswith(".bvh"):
+                out.append(os.path.relpath(os.path.join(folder, f), root))
+    return sorted(out)
+
+
+def split_of(name, split):
+    """'train', 'validation', 'test' or None for a file name, from glob patterns."""
+    base = os.path.basename(name)
+    for part in ("test", "validation", "train"):
+        if any(fnmatch.fnmatch(base, pat) for pat in split.get(part, ())):
+            return part
+    return None
+
+
+def window_ends(length, history, future, stride=1):
+    """Last-observed indices e with ``e + 1 >= history`` and ``e + future < length``."""
+    first = history - 1
+    last = length - future - 1
+    if last < first:
+        return np.zeros(0, dtype=np.int64)
+    return np.arange(first, last + 1, stride, dtype=np.int64)

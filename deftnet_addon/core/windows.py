@@ -1,0 +1,46 @@
+"""Model inputs from a 25 fps joint-position history (the same code for training and the add-on).
+
+A history is (B, H, J, 3) in Y-up millimetres at the model rate (see :mod:`.features`).
+Every window is expressed in the model frame of its last pose. HistRep reads the last N
+poses; DeFT-Net's dual window (method.md C.4) stacks each of those poses with the pose
+``shift`` frames earlier (``shift = round(cycles * period) + offset``), W1's channels first,
+so it needs ``H >= N + shift``. The stacking happens here, outside the ONNX graph.
+"""
+import numpy as np
+
+from .features import flatten, model_frame_from_yup
+
+
+class HistoryError(ValueError):
+    """A history too short for the model (the message says how many frames it needs)."""
+
+
+def required_history(n_input, shift=None):
+    """Frames of 25 fps history a model needs (``shift`` None for HistRep)."""
+    return int(n_input) + (0 if shift is None else int(shift))
+
+
+def model_inputs(history, n_input, shifts=None, up_axis=1, unit_to_mm=10.0):
+    """Features (B, N, 3J or 6J) float32 and the windows' :class:`~.features.ModelFrame`.
+
+    history: (B, H, J, 3) Y-up mm; shifts: None (HistRep) or int / (B,) ints (DeFT).
+    ``up_axis``/``unit_to_mm`` are stored on the frame for the way back to the world.
+    """
+    history = np.asarray(history, dtype=np.float64)
+    if history.ndim != 4 or history.shape[-1] != 3:
+        raise ValueError(f"history must be (batch, frames, joints, 3), got {history.shape}")
+    b, h = history.shape[:2]
+    if not np.isfinite(history).all():
+        raise ValueError("history contains NaN or infinite joint positions")
+    need = required_history(n_input, None if shifts is None else np.max(shifts))
+    if h < need:
+        raise HistoryError(f"history too short: the model needs {need} frames at the model "
+                           f"rate, got {h}")
+    frame = model_frame_from_yup(history[:, -1], up_axis, unit_to_mm)
+    w1 = frame.yup_to_model(history[:, h - n_input:])
+    if shifts is None:
+        return flatten(w1), frame
+    shifts = np.broadcast_to(np.asarray(shifts, dtype=np.int64), (b,))
+    idx = (h - n_input + np.arange(n_input))[None, :] - shifts[:, None]     # (B, N)
+    w2 = frame.yup_to_model(history[np.arange(b)[:, None], idx])
+    return np.concatenate((flatten(w1), flatten(w2)), axis=-1), frame

@@ -1,0 +1,130 @@
+"""HistRep (AttModel + GCN) and DeFT-Net (the same with dual-window channels), per method.md B/C.
+
+Written from the description in shared/design/method.md; the joint count is a parameter
+(``in_features`` = 3 x joints, doubled for DeFT's dual window). Inputs are (B, N, D) in mm.
+"""
+import math
+
+import numpy as np
+import torch
+from torch import nn
+
+
+def _dct(length):
+    k = np.arange(length)[:, None]
+    i = np.arange(length)[None, :]
+    c = np.cos(np.pi * (i + 0.5) * k / length) * np.sqrt(2.0 / length)
+    c[0] = np.sqrt(1.0 / length)
+    return c
+
+
+class GraphConv(nn.Module):
+    """A (H W) + b with a fully learnable node adjacency A (method.md B.7)."""
+
+    def __init__(self, fin, fout, nodes):
+        super().__init__()
+        stdv = 1.0 / math.sqrt(fout)
+        self.weight = nn.Parameter(torch.empty(fin, fout).uniform_(-stdv, stdv))
+        self.att = nn.Parameter(torch.empty(nodes, nodes).uniform_(-stdv, stdv))
+        self.bias = nn.Parameter(torch.empty(fout).uniform_(-stdv, stdv))
+
+    def forward(self, x):
+        return torch.matmul(self.att, torch.matmul(x, self.weight)) + self.bias
+
+
+class _BN(nn.Module):
+    """BatchNorm1d over node x channel after flattening."""
+
+    def __init__(self, nodes, features):
+        super().__init__()
+        self.bn = nn.BatchNorm1d(nodes * features)
+
+    def forward(self, x):
+        b, n, f = x.shape
+        return self.bn(x.reshape(b, n * f)).reshape(b, n, f)
+
+
+class GCBlock(nn.Module):
+    def __init__(self, features, nodes, p_dropout):
+        super().__init__()
+        self.gc1, self.bn1 = GraphConv(features, features, nodes), _BN(nodes, features)
+        self.gc2, self.bn2 = GraphConv(features, features, nodes), _BN(nodes, features)
+        self.drop = nn.Dropout(p_dropout)
+
+    def forward(self, x):
+        y = self.drop(torch.tanh(self.bn1(self.gc1(x))))
+        y = self.drop(torch.tanh(self.bn2(self.gc2(y))))
+        return y + x
+
+
+class GCN(nn.Module):
+    def __init__(self, fin, hidden, stages, nodes, p_dropout=0.3):
+        super().__init__()
+        self.gc1, self.bn1 = GraphConv(fin, hidden, nodes), _BN(nodes, hidden)
+        self.blocks = nn.ModuleList(GCBlock(hidden, nodes, p_dropout) for _ in range(stages))
+        self.gc7 = GraphConv(hidden, fin, nodes)
+        self.drop = nn.Dropout(p_dropout)
+
+    def forward(self, x):
+        y = self.drop(torch.tanh(self.bn1(self.gc1(x))))
+        for block in self.blocks:
+            y = block(y)
+        return self.gc7(y) + x
+
+
+class AttModel(nn.Module):
+    """Attention over DCT sub-sequences + GCN. Returns (B, M+T, D): M reconstructed, T future."""
+
+    def __init__(self, in_features, d_model=256, num_stage=12, kernel_size=10, dct_n=20,
+                 input_n=50, output_n=10, p_dropout=0.3):
+        super().__init__()
+        assert kernel_size == 10, "the conv encoders see exactly 10 frames (6 + 5 - 1)"
+        self.D, self.N, self.T, self.M, self.K = in_features, input_n, output_n, kernel_size, dct_n
+        self.L = kernel_size + output_n
+
+        def encoder():
+            return nn.Sequential(nn.Conv1d(in_features, d_model, 6, bias=False), nn.ReLU(),
+                                 nn.Conv1d(d_model, d_model, 5, bias=False), nn.ReLU())
+        self.convQ, self.convK = encoder(), encoder()
+        self.gcn = GCN(2 * dct_n, d_model, num_stage, in_features, p_dropout)
+        c = torch.tensor(_dct(self.L), dtype=torch.float32)
+        self.register_buffer("dct", c[:dct_n].clone())                 # (K, L)
+        self.register_buffer("idct", c.t()[:, :dct_n].clone())         # (L, K)
+        vn = input_n - kernel_size - output_n + 1
+        sub = np.arange(self.L)[None, :] + np.arange(vn)[:, None]     # (vn, L)
+        self.register_buffer("sub_idx", torch.tensor(sub.reshape(-1), dtype=torch.long))
+        pad = list(range(input_n - kernel_size, input_n)) + [input_n - 1] * output_n
+        self.register_buffer("pad_idx", torch.tensor(pad, dtype=torch.long))
+        self.vn = vn
+
+    def forward(self, src):
+        n, t, m, k, d = self.N, self.T, self.M, self.K, self.D
+        src = src[:, :n]
+        b = src.shape[0]
+        sub = torch.index_select(src, 1, self.sub_idx).reshape(b, self.vn, self.L, d)
+        value = torch.matmul(self.dct, sub)                             # (B, vn, K, D)
+        value = value.transpose(2, 3).reshape(b, self.vn, d * k)        # D-major, K fastest
+        key = self.convK((src[:, :n - t] / 1000.0).transpose(1, 2))     # (B, d, vn)
+        query = self.convQ((src[:, n - m:] / 1000.0).transpose(1, 2))   # (B, d, 1)
+        score = torch.matmul(query.transpose(1, 2), key) + 1e-15        # (B, 1, vn)
+        att = score / torch.sum(score, dim=2, keepdim=True)
+        u = torch.matmul(att, value).reshape(b, d, k)                   # (B, D, K)
+        pad = torch.index_select(src, 1, self.pad_idx)                  # (B, L, D)
+        pad_dct = torch.matmul(self.dct, pad).transpose(1, 2)           # (B, D, K)
+        g = self.gcn(torch.cat((pad_dct, u), dim=2))[:, :, :k]          # (B, D, K)
+        return torch.matmul(self.idct, g.transpose(1, 2))               # (B, L, D)
+
+
+class FutureHead(nn.Module):
+    """Export wrapper: the T predicted frames of the first ``out_features`` channels."""
+
+    def __init__(self, model, out_features):
+        super().__init__()
+        self.model, self.out = model, out_features
+
+    def forward(self, x):
+        return self.model(x)[:, self.model.M:, :self.out]
+
+
+def count_parameters(model):
+    return sum(p.numel() for p in model.parameters())

@@ -1,0 +1,185 @@
+"""Train HistRep or DeFT-Net on BVH mocap, keep the best validation checkpoint, export ONNX.
+
+  python scripts/training/train.py --model histrep --data ../shared/data/mocap --out DIR
+  python scripts/training/train.py --model deftnet --data ../shared/data/mocap --out DIR
+
+HistRep trains on the original motion, DeFT-Net on motion re-timed on detected contacts
+(the paper's configurations (a) and (c)). Defaults are the reduced CPU schedule of the model
+card; ``--paper`` restores method.md's configuration (d=256, 12 stages, 50 epochs, every
+window). Writes DIR/<model>.pt, DIR/<model>.onnx, DIR/<model>_log.jsonl and DIR/models.json.
+"""
+import argparse
+import copy
+import json
+import os
+import random
+import sys
+import time
+
+import numpy as np
+import torch
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+
+import datasets                                       # noqa: E402
+from datasets import ROOT                             # noqa: E402
+from export_onnx import export, parity                # noqa: E402
+from models import AttModel, count_parameters         # noqa: E402
+
+from deftnet_addon.core.config import load_config     # noqa: E402
+
+REDUCED = {"d_model": 128, "num_stage": 4, "epochs": 30, "stride": 2, "batch": 32}
+PAPER = {"d_model": 256, "num_stage": 12, "epochs": 50, "stride": 1, "batch": 32}
+GAMMA_END = {"histrep": 0.1, "deftnet": 0.2}          # lr_final / lr_0 (method.md B.10, C.6)
+
+
+def parse(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--model", choices=("histrep", "deftnet"), required=True)
+    ap.add_argument("--data", required=True, help="folder of BVH files (searched recursively)")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--paper", action="store_true", help="method.md's full configuration")
+    for k in REDUCED:
+        ap.add_argument("--" + k.replace("_", "-"), type=int, default=None)
+    ap.add_argument("--lr", type=float, default=5e-4)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
+    ap.add_argument("--time-limit", type=float, default=None, help="seconds of training")
+    ap.add_argument("--train-files", nargs="*", default=None, help="relative paths (smoke test)")
+    ap.add_argument("--val-files", nargs="*", default=None)
+    ap.add_argument("--val-stride", type=int, default=5)
+    return ap.parse_args(argv)
+
+
+def seed_all(seed):
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def loss_fn(pred, target, joints):
+    """Mean L2 (mm) over batch x (M+T) frames x joints, first 3*joints channels."""
+    b, l = pred.shape[:2]
+    return torch.linalg.norm(pred[..., :3 * joints].reshape(b, l, joints, 3) - target, dim=-1).mean()
+
+
+def evaluate(model, data, cfg, joints, batch=256):
+    """Validation MPJPE (mm) over the T future frames and all joints."""
+    model.eval()
+    m = cfg["kernel_size"]
+    errs = []
+    with torch.no_grad():
+        for i in range(0, len(data["inputs"]), batch):
+            x = torch.from_numpy(data["inputs"][i:i + batch])
+            y = torch.from_numpy(data["targets"][i:i + batch][:, m:])
+            p = model(x)[:, m:, :3 * joints].reshape(y.shape)
+            errs.append(torch.linalg.norm(p - y, dim=-1).mean(dim=(1, 2)).numpy())
+    model.train()
+    return float(np.concatenate(errs).mean())
+
+
+def main(argv=None):
+    args = parse(argv)
+    hp = dict(PAPER if args.paper else REDUCED)
+    for k in REDUCED:
+        if getattr(args, k) is not None:
+            hp[k] = getattr(args, k)
+    torch.set_num_threads(args.threads)
+    seed_all(args.seed)
+    os.makedirs(args.out, exist_ok=True)
+    cfg = load_config()
+    mcfg = cfg["models"][args.model]
+    retimed = args.model == "deftnet"
+    joints = len(cfg["joints"])
+    t0 = time.time()
+    train_clips = datasets.load_clips(args.data, cfg["split"], "train", retimed, args.train_files)
+    val_clips = datasets.load_clips(args.data, cfg["split"], "validation", retimed, args.val_files)
+    train = datasets.build_windows(train_clips, cfg, mcfg, stride=1)
+    val = datasets.build_windows(val_clips, cfg, mcfg, stride=args.val_stride)
+    print(f"{args.model}: {len(train_clips)} train clips, {len(train['inputs'])} windows; "
+          f"{len(val_clips)} validation clips, {len(val['inputs'])} windows "
+          f"({time.time() - t0:.1f} s)", flush=True)
+    d_in = train["inputs"].shape[-1]
+    model = AttModel(d_in, d_model=hp["d_model"], num_stage=hp["num_stage"],
+                     kernel_size=cfg["kernel_size"], dct_n=cfg["dct_n"],
+                     input_n=cfg["input_frames"], output_n=cfg["output_frames"])
+    opt = torch.optim.Adam(model.parameters(), lr=args.lr)
+    gamma = GAMMA_END[args.model] ** (1.0 / hp["epochs"])
+    n_params = count_parameters(model)
+    print(f"  d_model={hp['d_model']} stages={hp['num_stage']} params={n_params} "
+          f"epochs={hp['epochs']} stride={hp['stride']} batch={hp['batch']}", flush=True)
+    log_path = os.path.join(args.out, f"{args.model}_log.jsonl")
+    log = open(log_path, "w", encoding="utf-8")
+    ckpt = os.path.join(args.out, f"{args.model}.pt")
+    best, best_epoch, steps, t_train = float("inf"), -1, 0, time.time()
+    rng = np.random.default_rng(args.seed)
+    xs, ys = torch.from_numpy(train["inputs"]), torch.from_numpy(train["targets"])
+    stop = False
+    for epoch in range(1, hp["epochs"] + 1):
+        for group in opt.param_groups:               # decay before every epoch, 1 included
+            group["lr"] = args.lr * gamma ** epoch
+        sel = np.arange(int(rng.integers(hp["stride"])), len(xs), hp["stride"])
+        sel = rng.permutation(sel)
+        total, count = 0.0, 0
+        for i in range(0, len(sel), hp["batch"]):
+            idx = torch.from_numpy(sel[i:i + hp["batch"]])
+            if len(idx) < 2:                          # BatchNorm: skip a batch of one
+                continue
+            pred = model(xs[idx])
+            loss = loss_fn(pred, ys[idx], joints)
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 10000.0)
+            opt.step()
+            total += loss.item() * len(idx)
+            count += len(idx)
+            steps += 1
+            if (args.max_steps and steps >= args.max_steps) or (
+                    args.time_limit and time.time() - t_train > args.time_limit):
+                stop = True
+                break
+        v = evaluate(model, val, cfg, joints)
+        rec = {"epoch": epoch, "lr": opt.param_groups[0]["lr"], "train_loss": total / max(count, 1),
+               "val_mpjpe_mm": v, "steps": steps, "seconds": round(time.time() - t_train, 1)}
+        log.write(json.dumps(rec) + "\n")
+        log.flush()
+        print(f"  epoch {epoch}: loss {rec['train_loss']:.2f} val {v:.2f} mm "
+              f"({rec['seconds']} s)", flush=True)
+        if v < best:
+            best, best_epoch = v, epoch
+            torch.save({"state_dict": model.state_dict(), "hp": hp, "d_in": d_in}, ckpt)
+        if stop:
+            break
+    log.close()
+    train_s = time.time() - t_train
+    state = torch.load(ckpt, weights_only=False)
+    model.load_state_dict(state["state_dict"])
+    model.eval()
+    onnx_path = os.path.join(args.out, mcfg["file"])
+    head = export(model, 3 * joints, onnx_path, val["inputs"])
+    diff = parity(head, onnx_path, val["inputs"][:512])
+    print(f"  best epoch {best_epoch} val {best:.2f} mm; exported {onnx_path}; "
+          f"parity max abs diff {diff:.2e} mm", flush=True)
+    summary = {"d_model": hp["d_model"], "num_stage": hp["num_stage"], "in_features": d_in,
+               "out_features": 3 * joints, "parameters": n_params, "epochs": hp["epochs"],
+               "epochs_run": epoch, "stride": hp["stride"], "batch": hp["batch"],
+               "lr": args.lr, "lr_gamma": gamma, "seed": args.seed, "paper_config": args.paper,
+               "retimed_training_data": retimed, "best_epoch": best_epoch,
+               "val_mpjpe_mm": best, "train_windows": int(len(train["inputs"])),
+               "val_windows": int(len(val["inputs"])), "train_clips": len(train_clips),
+               "val_clips": len(val_clips), "train_seconds": round(train_s, 1),
+               "threads": args.threads, "onnx_parity_max_abs_mm": diff,
+               "torch": torch.__version__}
+    out_cfg_path = os.path.join(args.out, "models.json")
+    out_cfg = load_config(args.out) if os.path.exists(out_cfg_path) else copy.deepcopy(cfg)
+    out_cfg.pop("_dir", None)
+    out_cfg["models"][args.model] = dict(mcfg, training=summary)
+    with open(out_cfg_path, "w", encoding="utf-8") as fh:
+        json.dump(out_cfg, fh, indent=2)
+    return summary
+
+
+if __name__ == "__main__":
+    main()
