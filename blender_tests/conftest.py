@@ -9,8 +9,8 @@ import tempfile
 USER_DIR = tempfile.mkdtemp(prefix="deftnet_user_")
 os.environ["BLENDER_USER_RESOURCES"] = USER_DIR       # before bpy: never touch ~/.config
 
-import addon_utils  # noqa: E402  (needs bpy's path set-up)
 import bpy  # noqa: E402
+import addon_utils  # noqa: E402  (importable once bpy has set up its paths)
 import pytest  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))

@@ -22,13 +22,14 @@ class ContactError(ValueError):
     """Contacts that cannot be used (too few, out of order, outside the action)."""
 
 
-def _smooth(x, width):
-    if width <= 1:
+def _smooth(x, half_width):
+    """Centred moving average over 2*half_width+1 samples."""
+    if half_width < 1:
         return x
-    kernel = np.ones(width) / width
-    pad = width // 2
-    xp = np.pad(x, ((pad, width - 1 - pad), (0, 0)), mode="edge")
-    return np.stack([np.convolve(xp[:, i], kernel, mode="valid") for i in range(x.shape[1])], 1)
+    width = 2 * half_width + 1
+    xp = np.pad(x, ((half_width, half_width), (0, 0)), mode="edge")
+    windows = np.lib.stride_tricks.sliding_window_view(xp, width, axis=0)
+    return windows.mean(axis=-1)
 
 
 def _rolling_min(x, width):
@@ -47,8 +48,9 @@ def _runs(mask):
 def _point_state(points, fps, up, leg_length):
     height = points @ up
     floor = _rolling_min(height, max(3, int(round(FLOOR_WINDOW_S * fps))))
-    velocity = np.gradient(points, axis=0) * fps
-    return height - floor, np.linalg.norm(velocity, axis=1) / leg_length
+    # forward difference: at a heel strike the foot has arrived and does not move on
+    step = np.diff(points, axis=0, append=points[-1:])
+    return height - floor, np.linalg.norm(step, axis=1) * fps / leg_length
 
 
 def detect_contacts(foot, toe=None, fps=30.0, up=(0.0, 0.0, 1.0), leg_length=None):
@@ -66,8 +68,7 @@ def detect_contacts(foot, toe=None, fps=30.0, up=(0.0, 0.0, 1.0), leg_length=Non
     points = [foot] if toe is None else [foot, np.asarray(toe, dtype=np.float64)]
     if leg_length is None:
         leg_length = max(float(np.ptp(foot @ up)) * 4.0, 1e-6)
-    width = max(1, int(round(0.05 * fps)))
-    points = [_smooth(p, width) for p in points]
+    points = [_smooth(p, int(round(0.025 * fps))) for p in points]
     states = [_point_state(p, fps, up, leg_length) for p in points]
     heights = np.stack([s[0] for s in states])
     speeds = np.stack([s[1] for s in states])
