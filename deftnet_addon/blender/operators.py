@@ -15,7 +15,7 @@ def active_armature_action(context):
     """``(armature, action)`` of the active object; raises AnimIOError with a clear message."""
     obj = context.active_object
     if obj is None or obj.type != 'ARMATURE':
-        raise AnimIOError("select an armature first")
+        raise AnimIOError("Select an armature first")
     action = obj.animation_data.action if obj.animation_data else None
     if action is None:
         raise AnimIOError(f"armature {obj.name!r} has no active action")
@@ -28,7 +28,10 @@ class _ArmatureActionOperator:
     @classmethod
     def poll(cls, context):
         obj = context.active_object
-        return obj is not None and obj.type == 'ARMATURE'
+        if obj is None or obj.type != 'ARMATURE':
+            cls.poll_message_set("Select an armature first")
+            return False
+        return True
 
     def execute(self, context):
         try:

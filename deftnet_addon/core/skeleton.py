@@ -148,5 +148,5 @@ def find_bone(bone_names, joint, override=None):
     try:
         return map_bones(bone_names, joints=(joint,))[1][joint]
     except MappingError:
-        raise MappingError(f"no bone for the {joint.replace('_', ' ')} found by name; "
+        raise MappingError(f"no bone for the {joint!r} joint found by name on this rig; "
                            "set the bone by hand") from None

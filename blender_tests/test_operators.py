@@ -1,0 +1,151 @@
+"""The panel's operators on real armatures: contacts, detection, retiming, bad input."""
+import os
+
+import bpy
+import numpy as np
+import pytest
+
+from helpers import MOCAP, activate, import_bvh, installed
+
+markers = installed("blender.markers")
+anim_io = installed("blender.anim_io")
+
+BVH = os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_normal_001.bvh")
+needs_mocap = pytest.mark.skipif(not os.path.isfile(BVH), reason=f"shared mocap not found at {MOCAP}")
+DATA_CHANGING = ["mark_contact", "remove_contact", "clear_contacts", "detect_contacts", "retime"]
+
+
+def _keys(action, obj):
+    """Every key of every F-curve of ``action`` for ``obj``, for bit-exact comparisons."""
+    out = {}
+    for fc in anim_io.action_fcurves(action, obj):
+        co = np.empty(2 * len(fc.keyframe_points), dtype=np.float32)
+        fc.keyframe_points.foreach_get("co", co)
+        out[(fc.data_path, fc.array_index)] = co.tobytes()
+    return out
+
+
+def _fails(operator, match, **kwargs):
+    """Run ``operator``; it must report an error matching ``match`` (bpy.ops raises it)."""
+    with pytest.raises(RuntimeError, match=match):
+        operator(**kwargs)
+
+
+@pytest.fixture
+def walker(empty_scene):
+    obj = import_bvh(BVH)
+    activate(obj)
+    return obj
+
+
+@pytest.mark.parametrize("name", DATA_CHANGING)
+def test_data_changing_operators_are_undoable(name):
+    cls = getattr(bpy.types, f"DEFTNET_OT_{name}")
+    assert {'REGISTER', 'UNDO'} <= set(cls.bl_options)
+
+
+@pytest.mark.parametrize("name", DATA_CHANGING)
+def test_no_armature_gives_a_clear_message(empty_scene, name):
+    with pytest.raises(RuntimeError, match="Select an armature"):
+        getattr(bpy.ops.deftnet, name)()
+
+
+@needs_mocap
+def test_mark_remove_clear_contacts(walker):
+    action = walker.animation_data.action
+    scene = bpy.context.scene
+    for frame in (40, 12, 70):
+        scene.frame_set(frame)
+        assert bpy.ops.deftnet.mark_contact() == {'FINISHED'}
+    assert list(markers.get_contacts(action)) == [12, 40, 70]
+    assert [m.name for m in sorted(action.pose_markers, key=lambda m: m.frame)] == \
+        ["R_contact_001", "R_contact_002", "R_contact_003"]
+    scene.frame_set(40)
+    assert bpy.ops.deftnet.mark_contact() == {'CANCELLED'}          # already a contact
+    assert bpy.ops.deftnet.remove_contact() == {'FINISHED'}
+    assert list(markers.get_contacts(action)) == [12, 70]
+    _fails(bpy.ops.deftnet.remove_contact, "no contact at frame 13", frame=13)
+    scene.frame_set(5000)
+    _fails(bpy.ops.deftnet.mark_contact, "outside the action")
+    other = action.pose_markers.new("pose_library_pose")
+    other.frame = 3
+    assert bpy.ops.deftnet.clear_contacts() == {'FINISHED'}
+    assert len(markers.get_contacts(action)) == 0
+    assert [m.name for m in action.pose_markers] == ["pose_library_pose"]
+
+
+@needs_mocap
+def test_detect_then_retime_leaves_the_source_untouched(walker):
+    source = walker.animation_data.action
+    before = _keys(source, walker)
+    assert bpy.ops.deftnet.detect_contacts() == {'FINISHED'}
+    detected = markers.get_contacts(source)
+    assert len(detected) >= 5
+    after_detect = _keys(source, walker)
+    assert after_detect == before                                   # markers only
+    assert bpy.ops.deftnet.retime(period_mode='FRAMES', period=32) == {'FINISHED'}
+    new = walker.animation_data.action
+    assert new != source and new.name == source.name + ".periodic"
+    assert _keys(source, walker) == before
+    out = markers.get_contacts(new)
+    assert list(np.diff(out)) == [32] * (len(detected) - 1)
+    assert new.frame_range[:] == pytest.approx((out[0], out[-1]))
+
+
+@needs_mocap
+def test_retime_bad_input_changes_nothing(walker):
+    source = walker.animation_data.action
+    actions_before = set(bpy.data.actions)
+    _fails(bpy.ops.deftnet.retime, "at least two contacts.*found 0")
+    markers.set_contacts(source, [40])
+    _fails(bpy.ops.deftnet.retime, "at least two contacts.*found 1")
+    markers.set_contacts(source, [40, 70, 100])
+    _fails(bpy.ops.deftnet.retime, "at least 2 frames", period_mode='FRAMES', period=1.5)
+    _fails(bpy.ops.deftnet.retime, "above 0 BPM", period_mode='BPM', bpm=0)
+    _fails(bpy.ops.deftnet.retime, "above 0 BPM", period_mode='BPM', bpm=-90)
+    marker = source.pose_markers.new("R_contact_999")
+    marker.frame = 9000                                            # outside the action
+    _fails(bpy.ops.deftnet.retime, "inside the action")
+    assert set(bpy.data.actions) == actions_before
+    assert walker.animation_data.action == source
+
+
+@needs_mocap
+def test_unknown_foot_bone_is_reported(walker):
+    walker.deftnet.foot_bone = "no_such_bone"
+    _fails(bpy.ops.deftnet.detect_contacts, "'no_such_bone' not found")
+    assert len(markers.get_contacts(walker.animation_data.action)) == 0
+
+
+def test_foot_bone_not_found_by_name(empty_scene):
+    data = bpy.data.armatures.new("Blob")
+    obj = bpy.data.objects.new("Blob", data)
+    bpy.context.scene.collection.objects.link(obj)
+    activate(obj)
+    bpy.ops.object.mode_set(mode='EDIT')
+    eb = data.edit_bones.new("thing")
+    eb.tail = (0, 0, 1)
+    bpy.ops.object.mode_set(mode='OBJECT')
+    obj.pose.bones["thing"].keyframe_insert("location", frame=1)
+    obj.pose.bones["thing"].keyframe_insert("location", frame=10)
+    _fails(bpy.ops.deftnet.detect_contacts, "no bone for the 'ankle_r' joint")
+
+
+def test_no_action_is_reported(empty_scene):
+    data = bpy.data.armatures.new("Still")
+    obj = bpy.data.objects.new("Still", data)
+    bpy.context.scene.collection.objects.link(obj)
+    activate(obj)
+    for name in ("mark_contact", "detect_contacts", "retime", "clear_contacts"):
+        _fails(getattr(bpy.ops.deftnet, name), "has no active action")
+
+
+@needs_mocap
+def test_contacts_survive_save_and_reload(walker, tmp_path):
+    assert bpy.ops.deftnet.detect_contacts() == {'FINISHED'}
+    name = walker.animation_data.action.name
+    expected = list(markers.get_contacts(walker.animation_data.action))
+    path = str(tmp_path / "walk.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    assert list(markers.get_contacts(bpy.data.actions[name])) == expected
