@@ -3,6 +3,7 @@ import importlib
 import os
 
 import bpy
+import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PKG = "bl_ext.user_default.deftnet"
@@ -28,3 +29,14 @@ def activate(obj):
         other.select_set(False)
     obj.select_set(True)
     bpy.context.view_layer.objects.active = obj
+
+
+def action_keys(action, obj):
+    """Bytes of every key of every F-curve of ``action`` for ``obj``: bit-exact snapshots."""
+    anim_io = installed("blender.anim_io")
+    out = {}
+    for fc in anim_io.action_fcurves(action, obj):
+        co = np.empty(2 * len(fc.keyframe_points), dtype=np.float32)
+        fc.keyframe_points.foreach_get("co", co)
+        out[(fc.data_path, fc.array_index)] = co.tobytes()
+    return out

@@ -5,7 +5,7 @@ import bpy
 import numpy as np
 import pytest
 
-from helpers import MOCAP, activate, import_bvh, installed
+from helpers import MOCAP, action_keys, activate, import_bvh, installed
 
 markers = installed("blender.markers")
 anim_io = installed("blender.anim_io")
@@ -13,16 +13,6 @@ anim_io = installed("blender.anim_io")
 BVH = os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_normal_001.bvh")
 needs_mocap = pytest.mark.skipif(not os.path.isfile(BVH), reason=f"shared mocap not found at {MOCAP}")
 DATA_CHANGING = ["mark_contact", "remove_contact", "clear_contacts", "detect_contacts", "retime"]
-
-
-def _keys(action, obj):
-    """Every key of every F-curve of ``action`` for ``obj``, for bit-exact comparisons."""
-    out = {}
-    for fc in anim_io.action_fcurves(action, obj):
-        co = np.empty(2 * len(fc.keyframe_points), dtype=np.float32)
-        fc.keyframe_points.foreach_get("co", co)
-        out[(fc.data_path, fc.array_index)] = co.tobytes()
-    return out
 
 
 def _fails(operator, match, **kwargs):
@@ -77,16 +67,16 @@ def test_mark_remove_clear_contacts(walker):
 @needs_mocap
 def test_detect_then_retime_leaves_the_source_untouched(walker):
     source = walker.animation_data.action
-    before = _keys(source, walker)
+    before = action_keys(source, walker)
     assert bpy.ops.deftnet.detect_contacts() == {'FINISHED'}
     detected = markers.get_contacts(source)
     assert len(detected) >= 5
-    after_detect = _keys(source, walker)
+    after_detect = action_keys(source, walker)
     assert after_detect == before                                   # markers only
     assert bpy.ops.deftnet.retime(period_mode='FRAMES', period=32) == {'FINISHED'}
     new = walker.animation_data.action
     assert new != source and new.name == source.name + ".periodic"
-    assert _keys(source, walker) == before
+    assert action_keys(source, walker) == before
     out = markers.get_contacts(new)
     assert list(np.diff(out)) == [32] * (len(detected) - 1)
     assert new.frame_range[:] == pytest.approx((out[0], out[-1]))
