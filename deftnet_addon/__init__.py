@@ -1,9 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """DeFT-Net for Blender: foot-contact retiming, tempo lock and predicted-pose ghosts."""
 from . import preferences
-from .blender import operators, panels, properties
+from .blender import ghosts, operators, panels, properties
 
-_modules = (preferences, properties, operators, panels)
+_modules = (preferences, properties, ghosts, operators, panels)
 
 
 def register():

@@ -4,11 +4,12 @@ import bpy
 from ..core.contacts import ContactError
 from ..core.retime import RetimeError
 from ..core.skeleton import MappingError
-from . import anim_io, markers, pipeline
+from . import anim_io, ghosts, markers, pipeline, render
 from .anim_io import AnimIOError
 from .properties import PERIOD_MODE_ITEMS
 
-USER_ERRORS = (AnimIOError, ContactError, RetimeError, MappingError)
+USER_ERRORS = (AnimIOError, ContactError, RetimeError, MappingError, ghosts.GhostError,
+               render.GridError)
 
 
 def active_armature_action(context):
@@ -161,6 +162,82 @@ class DEFTNET_OT_retime(_ArmatureActionOperator, bpy.types.Operator):
         return {'FINISHED'}
 
 
+class DEFTNET_OT_show_ghosts(_ArmatureActionOperator, bpy.types.Operator):
+    """Show each model's predicted future and the real future as ghosts that follow the playhead"""
+    bl_idname = "deftnet.show_ghosts"
+    bl_label = "Show Ghosts"
+
+    def run(self, context, obj, action):
+        ghosts.show(context.scene, obj)
+        state = ghosts.readout()
+        for row, msg in state.get("messages", {}).items():
+            self.report({'WARNING'}, f"{ghosts.ROW_LABELS.get(row, row)}: {msg}")
+        return {'FINISHED'}
+
+
+class DEFTNET_OT_clear_ghosts(bpy.types.Operator):
+    """Remove every prediction ghost and its collection"""
+    bl_idname = "deftnet.clear_ghosts"
+    bl_label = "Clear Ghosts"
+
+    def execute(self, context):
+        ghosts.clear(context.scene)
+        return {'FINISHED'}
+
+
+class DEFTNET_OT_bake_predictions(_ArmatureActionOperator, bpy.types.Operator):
+    """Predict every frame of the action now (in batches), so ghosts update instantly"""
+    bl_idname = "deftnet.bake_predictions"
+    bl_label = "Bake Predictions"
+
+    def run(self, context, obj, action):
+        wm = context.window_manager
+        wm.progress_begin(0.0, 1.0)
+        try:
+            count = ghosts.bake(context.scene, obj, progress=wm.progress_update)
+        finally:
+            wm.progress_end()
+        self.report({'INFO'}, f"{count} predictions baked for {action.name}")
+        if context.scene.deftnet.ghosts.enabled:
+            ghosts.update(context.scene)
+        return {'FINISHED'}
+
+
+class DEFTNET_OT_render_grid(_ArmatureActionOperator, bpy.types.Operator):
+    """Render a comparison grid of stick figures (rows: methods, columns: frames) to a PNG"""
+    bl_idname = "deftnet.render_grid"
+    bl_label = "Render Comparison Grid"
+
+    filepath: bpy.props.StringProperty(name="Output", subtype='FILE_PATH',
+                                       default="//deftnet_grid.png")
+    rows: bpy.props.StringProperty(
+        name="Rows", default="ground_truth,histrep,deftnet",
+        description="Comma-separated rows: original, retimed, ground_truth, histrep, deftnet")
+    frames: bpy.props.StringProperty(
+        name="Frames", default="",
+        description="Comma-separated frames for the columns; empty chooses them")
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+    def run(self, context, obj, action):
+        path = bpy.path.abspath(self.filepath)
+        frames = render.parse_frames(self.frames)
+        wm = context.window_manager
+        wm.progress_begin(0.0, 1.0)
+        try:
+            result = render.render_grid(obj, action, path, rows=self.rows, frames=frames,
+                                        progress=wm.progress_update)
+        finally:
+            wm.progress_end()
+        self.report({'INFO'}, f"grid of {len(result.rows)} x {len(result.frames)} written to "
+                              f"{result.path}")
+        return {'FINISHED'}
+
+
 classes = (DEFTNET_OT_mark_contact, DEFTNET_OT_remove_contact, DEFTNET_OT_clear_contacts,
-           DEFTNET_OT_detect_contacts, DEFTNET_OT_jump_to_contact, DEFTNET_OT_retime)
+           DEFTNET_OT_detect_contacts, DEFTNET_OT_jump_to_contact, DEFTNET_OT_retime,
+           DEFTNET_OT_show_ghosts, DEFTNET_OT_clear_ghosts, DEFTNET_OT_bake_predictions,
+           DEFTNET_OT_render_grid)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -2,7 +2,7 @@
 import bpy
 import numpy as np
 
-from . import markers
+from . import ghosts, markers
 
 
 class DEFTNET_UL_contacts(bpy.types.UIList):
@@ -84,5 +84,79 @@ class DEFTNET_PT_retime(_DeftNetPanel, bpy.types.Panel):
         layout.operator("deftnet.retime", icon='FILE_REFRESH')
 
 
-classes = (DEFTNET_UL_contacts, DEFTNET_PT_contacts, DEFTNET_PT_retime)
+def _row_toggle(layout, settings, row, label):
+    line = layout.row(align=True)
+    line.prop(settings, f"show_{row}", text=label, toggle=True)
+    line.prop(settings, f"color_{row}", text="")
+
+
+class DEFTNET_PT_ghosts(_DeftNetPanel, bpy.types.Panel):
+    bl_label = "Prediction Ghosts"
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.deftnet.ghosts
+        target = settings.armature if settings.enabled else None
+        row = layout.row(align=True)
+        row.operator("deftnet.show_ghosts", icon='GHOST_ENABLED')
+        row.operator("deftnet.clear_ghosts", text="", icon='GHOST_DISABLED')
+        if target is not None:
+            layout.label(text=f"Following {target.name}", icon='ARMATURE_DATA')
+        col = layout.column(align=True)
+        _row_toggle(col, settings, "deftnet", "DeFT-Net")
+        _row_toggle(col, settings, "histrep", "HistRep")
+        _row_toggle(col, settings, "ground_truth", "Real Future")
+        col = layout.column(align=True)
+        col.use_property_split = True
+        col.prop(settings, "horizon")
+        col.prop(settings, "spacing")
+        col.prop(settings, "fade")
+        col.prop(settings, "thickness")
+        state = ghosts.readout()
+        data = state.get("data")
+        row = layout.row(align=True)
+        row.operator("deftnet.bake_predictions", icon='RENDER_ANIMATION')
+        if target is not None and data is not None:
+            done = [data.baked_fraction(m) for m in ghosts.MODELS if m in data.baked]
+            if done:
+                row.label(text=f"{100 * min(done):.0f}% baked")
+        if target is None or state.get("frame") is None:
+            return
+        self._draw_readout(layout, state, data)
+
+    @staticmethod
+    def _draw_readout(layout, state, data):
+        box = layout.box()
+        box.label(text=f"Frame {state['frame']}: error vs real motion (MPJPE, mm)",
+                  icon='DRIVER_DISTANCE')
+        offsets = state.get("offsets", [])
+        if data is not None and offsets:
+            secs = "  ".join(f"{k / data.model_fps:.2f}" for k in offsets)
+            box.label(text=f"seconds ahead:  {secs}")
+        for model, errs in state.get("errors", {}).items():
+            values = "  ".join("-" if not np.isfinite(e) else f"{e:.0f}" for e in errs)
+            box.label(text=f"{ghosts.ROW_LABELS[model]}:  {values}")
+        for row, msg in state.get("messages", {}).items():
+            box.label(text=f"{ghosts.ROW_LABELS.get(row, 'Ghosts')}: {msg}", icon='INFO')
+        if data is not None and data.period is not None:
+            box.label(text=f"Gait period {data.period:.1f} frames ({data.period_source})")
+        elif data is not None and data.period_error:
+            box.label(text=data.period_error, icon='ERROR')
+
+
+class DEFTNET_PT_grid(_DeftNetPanel, bpy.types.Panel):
+    bl_label = "Comparison Grid"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        layout = self.layout
+        op = layout.operator("deftnet.render_grid", text="Methods Grid", icon='RENDER_STILL')
+        op.rows = "ground_truth,histrep,deftnet"
+        op = layout.operator("deftnet.render_grid", text="Original vs Re-timed",
+                             icon='RENDER_STILL')
+        op.rows = "original,retimed"
+
+
+classes = (DEFTNET_UL_contacts, DEFTNET_PT_contacts, DEFTNET_PT_retime, DEFTNET_PT_ghosts,
+           DEFTNET_PT_grid)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -1,6 +1,7 @@
-"""Settings stored on the scene (retiming) and on armature objects (foot bone)."""
+"""Settings stored on the scene (retiming, ghosts) and on armature objects (foot bone)."""
 import bpy
 
+from ..core.preview import ROW_COLORS
 from ..core.retime import PERIOD_MODES
 
 PERIOD_MODE_ITEMS = (
@@ -17,6 +18,52 @@ class DeftNetObjectSettings(bpy.types.PropertyGroup):
         description="Right foot (ankle) bone; empty finds it by name on common rigs")
 
 
+def _ghosts_changed(self, context):
+    from . import ghosts
+    ghosts.settings_changed(context.scene)
+
+
+def _is_armature(self, obj):
+    return obj.type == 'ARMATURE'
+
+
+def _color(name, default, description):
+    return bpy.props.FloatVectorProperty(
+        name=name, subtype='COLOR', size=3, min=0.0, max=1.0, default=default,
+        description=description, update=_ghosts_changed)
+
+
+class DeftNetGhostSettings(bpy.types.PropertyGroup):
+    enabled: bpy.props.BoolProperty(
+        name="Ghosts On", default=False,
+        description="Ghosts follow the playhead (set by Show Ghosts, cleared by Clear Ghosts)")
+    armature: bpy.props.PointerProperty(
+        name="Armature", type=bpy.types.Object, poll=_is_armature,
+        description="Armature whose action the ghosts predict")
+    show_deftnet: bpy.props.BoolProperty(name="DeFT-Net", default=True, update=_ghosts_changed,
+                                         description="Show DeFT-Net's predicted future")
+    show_histrep: bpy.props.BoolProperty(name="HistRep", default=True, update=_ghosts_changed,
+                                         description="Show the HistRep baseline's predicted future")
+    show_truth: bpy.props.BoolProperty(name="Truth", default=True, update=_ghosts_changed,
+                                       description="Show the action's real future poses")
+    horizon: bpy.props.IntProperty(
+        name="Horizon", default=24, min=1, max=25, update=_ghosts_changed,
+        description="Furthest ghost, in model frames at 25 fps (25 = 1 second)")
+    spacing: bpy.props.IntProperty(
+        name="Spacing", default=4, min=1, max=25, update=_ghosts_changed,
+        description="Model frames (25 fps) between two ghosts")
+    fade: bpy.props.FloatProperty(
+        name="Fade", default=0.6, min=0.0, max=1.0, subtype='FACTOR', update=_ghosts_changed,
+        description="How much lighter and more transparent the furthest ghost is")
+    thickness: bpy.props.FloatProperty(
+        name="Thickness", default=0.012, min=0.001, max=0.1, precision=3,
+        update=_ghosts_changed, description="Stick radius as a fraction of the figure's height")
+    color_deftnet: _color("DeFT-Net Colour", ROW_COLORS["deftnet"], "Colour of DeFT-Net's ghosts")
+    color_histrep: _color("HistRep Colour", ROW_COLORS["histrep"], "Colour of HistRep's ghosts")
+    color_ground_truth: _color("Truth Colour", ROW_COLORS["ground_truth"],
+                               "Colour of the real future")
+
+
 class DeftNetSceneSettings(bpy.types.PropertyGroup):
     period_mode: bpy.props.EnumProperty(name="Period", items=PERIOD_MODE_ITEMS, default='MEDIAN')
     period: bpy.props.FloatProperty(name="Frames", default=30.0, soft_min=2.0, precision=2,
@@ -31,9 +78,10 @@ class DeftNetSceneSettings(bpy.types.PropertyGroup):
     loop: bpy.props.BoolProperty(name="Seamless Loop", default=False,
                                  description="Blend the end into the start and make the action cyclic")
     contact_index: bpy.props.IntProperty(name="Active Contact", default=0, min=0)
+    ghosts: bpy.props.PointerProperty(type=DeftNetGhostSettings)
 
 
-classes = (DeftNetObjectSettings, DeftNetSceneSettings)
+classes = (DeftNetObjectSettings, DeftNetGhostSettings, DeftNetSceneSettings)
 
 
 def register():

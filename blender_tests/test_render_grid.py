@@ -1,0 +1,141 @@
+"""Comparison grids: a skeleton in every cell (pixel coverage per cell), labels, the scene
+left as it was, clear errors, and the headless script."""
+import os
+import subprocess
+import sys
+
+import bpy
+import numpy as np
+import pytest
+
+from ghost_fixtures import WALK, load_walk, models_shipped, predictor as make_predictor
+from helpers import ROOT, installed
+
+render = installed("blender.render")
+ghosts = installed("blender.ghosts")
+
+pytestmark = pytest.mark.skipif(not os.path.isfile(WALK), reason="shared mocap not found")
+
+
+@pytest.fixture
+def walker(empty_scene):
+    ghosts.invalidate()
+    make_predictor()
+    arm = load_walk()
+    yield arm
+    ghosts.set_predictor(None)
+
+
+def snapshot():
+    return {name: sorted(x.name for x in getattr(bpy.data, name))
+            for name in ("scenes", "objects", "meshes", "curves", "cameras", "worlds",
+                         "collections", "materials", "images", "actions")}
+
+
+def pixels(path):
+    img = bpy.data.images.load(path)
+    try:
+        w, h = img.size
+        px = np.empty(w * h * 4, np.float32)
+        img.pixels.foreach_get(px)
+    finally:
+        bpy.data.images.remove(img)
+    return px.reshape(h, w, 4)[::-1]                   # top row first
+
+
+def coverage(px, box):
+    """Fraction of pixels in ``box`` (x0, y0, x1, y1; top-left origin) that are not background."""
+    x0, y0, x1, y1 = box
+    cell = px[y0:y1, x0:x1, :3]
+    return float(np.mean(np.abs(cell - 1.0).max(axis=-1) > 0.1))
+
+
+def check_cells(result, min_cov=0.004):
+    px = pixels(result.path)
+    assert px.shape[:2] == (result.size[1], result.size[0])
+    covs = {cell: coverage(px, box) for cell, box in result.cells.items()}
+    assert len(covs) == len(result.rows) * len(result.frames)
+    assert all(c > min_cov for c in covs.values()), covs
+    assert all(c < 0.5 for c in covs.values()), covs
+    return covs
+
+
+def test_original_vs_retimed_grid(walker, tmp_path):
+    arm = walker
+    before = snapshot()
+    path = str(tmp_path / "fig2.png")
+    result = render.render_grid(arm, arm.animation_data.action, path, rows="original,retimed")
+    assert snapshot() == before
+    assert result.rows == ["original", "retimed"] and len(result.frames) == 9
+    check_cells(result)
+
+
+def test_methods_grid_and_operator(walker, tmp_path):
+    arm = walker
+    before = snapshot()
+    path = str(tmp_path / "methods.png")
+    assert bpy.ops.deftnet.render_grid('EXEC_DEFAULT', filepath=path,
+                                       rows="ground_truth,histrep,deftnet",
+                                       frames="") == {'FINISHED'}
+    assert snapshot() == before
+    result = render.render_grid(arm, arm.animation_data.action, path,
+                                rows="ground_truth,histrep,deftnet", frames=[131, 136, 141],
+                                start=130)
+    assert result.frames == [131, 136, 141] and result.start == 130
+    check_cells(result)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(rows="original,bogus"), "unknown row"),
+    (dict(rows="ground_truth,deftnet", start=10), "history too short"),
+    (dict(rows="ground_truth,deftnet", start=130, frames=[200]), "outside the forecast"),
+    (dict(rows="original", frames=[10000]), "outside the original"),
+])
+def test_bad_grid_input(walker, tmp_path, kwargs, message):
+    arm = walker
+    before = snapshot()
+    with pytest.raises(render.GridError, match=message):
+        render.render_grid(arm, arm.animation_data.action, str(tmp_path / "x.png"), **kwargs)
+    assert snapshot() == before
+
+
+def test_unwritable_output_is_cancelled(walker, tmp_path):
+    before = snapshot()
+    with pytest.raises(RuntimeError, match="output folder does not exist"):
+        bpy.ops.deftnet.render_grid('EXEC_DEFAULT', filepath=str(tmp_path / "no" / "x.png"),
+                                    rows="original,retimed")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    os.chmod(ro, 0o500)
+    try:
+        if not os.access(ro, os.W_OK):                # (root can write anywhere)
+            with pytest.raises(RuntimeError, match="cannot be written"):
+                bpy.ops.deftnet.render_grid('EXEC_DEFAULT', filepath=str(ro / "x.png"),
+                                            rows="original,retimed")
+    finally:
+        os.chmod(ro, 0o700)
+    assert snapshot() == before
+
+
+def _script(*args):
+    env = dict(os.environ)
+    env.pop("BLENDER_USER_RESOURCES", None)
+    return subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "render_grid.py"), *args],
+                          capture_output=True, text=True, env=env, timeout=300)
+
+
+def test_script_renders_bvh_and_fails_cleanly(tmp_path):
+    out = tmp_path / "grid.png"
+    proc = _script(WALK, "--output", str(out), "--rows", "original,retimed",
+                   "--frames", "40,50,60", "--layout", str(tmp_path / "grid.json"))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert out.is_file() and (tmp_path / "grid.json").is_file()
+    proc = _script(WALK, "--output", str(tmp_path / "missing" / "g.png"))
+    assert proc.returncode == 1 and "output folder does not exist" in proc.stderr
+    proc = _script(str(tmp_path / "nothing.bvh"), "--output", str(out))
+    assert proc.returncode == 1 and "not found" in proc.stderr
+    proc = _script(WALK, "--output", str(out), "--rows", "nonsense")
+    assert proc.returncode == 2 and "unknown row" in proc.stderr
+    if not models_shipped():
+        proc = _script(WALK, "--output", str(out), "--rows", "ground_truth,deftnet")
+        assert proc.returncode == 1 and "model file missing" in proc.stderr
