@@ -144,6 +144,7 @@ class Batch:
                                                  update_scene_fps=True,
                                                  update_scene_duration=True)
             except Exception as err:          # the importer raises whatever the parser hits
+                print(flush=True)                 # it left its "parsing ..." line open
                 raise InputError(f"not a readable .bvh file ({_first_line(err)})") from None
             if result != {'FINISHED'}:
                 raise InputError("not a readable .bvh file (the importer cancelled)")
@@ -282,6 +283,10 @@ def _entry(path):
 
 def main(argv=None):
     args = parse_args(_bpy_env.script_args() if argv is None else argv)
+    try:
+        sys.stdout.reconfigure(line_buffering=True)      # keep our lines in order with Blender's
+    except (AttributeError, ValueError):
+        pass
     batch = Batch(args)
     print(f"deftnet batch_retime: using the {batch.where}", flush=True)
     os.makedirs(args.output_dir, exist_ok=True)
