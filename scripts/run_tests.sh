@@ -8,34 +8,14 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-declare -A BPY=([4.2]="bpy==4.2.23 numpy==1.26.4" [4.5]="bpy==4.5.15" [5.0]="bpy==5.0.1" [5.3]="bpy==5.3.0")
-declare -A PY=([4.2]=3.11 [4.5]=3.11 [5.0]=3.11 [5.3]=3.13)
-
-find_python() {   # find_python 3.11 -> path of a python3.11
-  local v=$1 p
-  for p in "$(command -v "python$v" || true)" "$HOME"/.pyenv/versions/"$v"*/bin/python"$v"; do
-    if [ -n "$p" ] && [ -x "$p" ]; then echo "$p"; return 0; fi
-  done
-  echo "error: Python $v not found (install it or put python$v on PATH)" >&2
-  return 1
-}
-
-venv_for() {      # venv_for 4.2 -> prints the venv's python, creating it when missing
-  local v=$1 dir=".venv-bl${1/./}"
-  if [ ! -x "$dir/bin/python" ] || ! "$dir/bin/python" -c "import bpy, pytest" 2>/dev/null; then
-    "$(find_python "${PY[$v]}")" -m venv "$dir" >&2
-    "$dir/bin/python" -m pip install --quiet --disable-pip-version-check ${BPY[$v]} pytest >&2
-  fi
-  echo "$dir/bin/python"
-}
+source scripts/venv.sh
 
 versions=("$@")
 [ ${#versions[@]} -gt 0 ] || versions=(4.2 4.5 5.0 5.3)
 status=0
 for v in "${versions[@]}"; do
-  [ -n "${BPY[$v]:-}" ] || { echo "unknown Blender version $v (use 4.2 4.5 5.0 5.3)" >&2; exit 2; }
   echo "=== Blender $v ==="
-  python=$(venv_for "$v")
+  python=$(venv_for "$v") || exit 2
   set +e
   "$python" -m pytest -q blender_tests
   code=$?
