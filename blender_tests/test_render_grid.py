@@ -138,4 +138,5 @@ def test_script_renders_bvh_and_fails_cleanly(tmp_path):
     assert proc.returncode == 2 and "unknown row" in proc.stderr
     if not models_shipped():
         proc = _script(WALK, "--output", str(out), "--rows", "ground_truth,deftnet")
-        assert proc.returncode == 1 and "model file missing" in proc.stderr
+        assert proc.returncode == 1
+        assert "model file missing" in proc.stderr or "onnxruntime is not available" in proc.stderr

@@ -293,7 +293,7 @@ def render_grid(obj, action, path, rows="ground_truth,histrep,deftnet", frames=N
     yaw = -np.arctan2(fy, fx)                          # turn the facing to +X (walks right)
     rot = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
     cell_w, cell_h = 0.9 * height, 1.3 * height
-    left = 0.75 * height                               # margin for the row labels
+    left = 1.0 * height                                # margin for the row labels
     top = 0.35 * height                                # margin for the frame numbers
     n_rows, n_cols = len(rows), len(frames)
     radius = 0.012 * height
