@@ -255,3 +255,60 @@ def test_handlers_survive_reload_and_are_removed_on_unregister(walker, tmp_path)
     finally:
         addon_utils.enable(PKG, default_set=True)
     assert all(len(h) == 1 for h in _our_handlers().values())
+
+
+class _Layout:
+    """Records what a panel draws (enough of UILayout for our panels)."""
+
+    def __init__(self, log):
+        self.log = log
+        self.use_property_split = False
+
+    def _child(self, *args, **kwargs):
+        return _Layout(self.log)
+
+    row = column = box = split = _child
+
+    def prop(self, data, name, **kwargs):
+        assert hasattr(data, name), name
+        self.log.append(("prop", name))
+
+    def label(self, text="", **kwargs):
+        self.log.append(("label", text))
+
+    def operator(self, idname, **kwargs):
+        module, name = idname.split(".")
+        assert hasattr(getattr(bpy.ops, module), name), idname
+        self.log.append(("operator", idname))
+        return type("Props", (), {})()
+
+
+def test_panel_draws_controls_and_error_readout(walker):
+    arm, _ = walker
+    scene = bpy.context.scene
+    scene.frame_set(120)
+    show(arm)
+    log = []
+    panel = type("P", (), {"layout": _Layout(log),
+                           "_draw_readout": bpy.types.DEFTNET_PT_ghosts._draw_readout})()
+    bpy.types.DEFTNET_PT_ghosts.draw(panel, bpy.context)
+    ops = {x[1] for x in log if x[0] == "operator"}
+    assert {"deftnet.show_ghosts", "deftnet.clear_ghosts", "deftnet.bake_predictions"} <= ops
+    props = {x[1] for x in log if x[0] == "prop"}
+    assert {"show_deftnet", "show_histrep", "show_ground_truth", "horizon", "spacing", "fade",
+            "color_deftnet", "color_histrep", "color_ground_truth"} <= props
+    labels = [x[1] for x in log if x[0] == "label"]
+    assert any(t.startswith("DeFT-Net:") for t in labels) and any(t.startswith("HistRep:") for t in labels)
+    assert any("MPJPE" in t for t in labels)
+
+
+def test_cache_survives_scrubbing(walker):
+    arm, _ = walker
+    scene = bpy.context.scene
+    scene.frame_set(100)
+    show(arm)
+    ghosts.bake(scene)
+    key = ghosts.data_key(arm, arm.animation_data.action)
+    for f in range(100, 140, 3):
+        scene.frame_set(f)
+    assert key in ghosts._cache and ghosts._cache[key].baked_fraction("deftnet") == 1.0

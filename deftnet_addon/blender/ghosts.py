@@ -215,7 +215,7 @@ def target(scene):
 def rows(settings):
     """Ghost rows shown with ``settings``: enabled models, then the truth."""
     out = [m for m in MODELS if getattr(settings, f"show_{m}")]
-    if settings.show_truth:
+    if settings.show_ground_truth:
         out.append(TRUTH)
     return out
 

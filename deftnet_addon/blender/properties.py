@@ -44,7 +44,7 @@ class DeftNetGhostSettings(bpy.types.PropertyGroup):
                                          description="Show DeFT-Net's predicted future")
     show_histrep: bpy.props.BoolProperty(name="HistRep", default=True, update=_ghosts_changed,
                                          description="Show the HistRep baseline's predicted future")
-    show_truth: bpy.props.BoolProperty(name="Truth", default=True, update=_ghosts_changed,
+    show_ground_truth: bpy.props.BoolProperty(name="Truth", default=True, update=_ghosts_changed,
                                        description="Show the action's real future poses")
     horizon: bpy.props.IntProperty(
         name="Horizon", default=24, min=1, max=25, update=_ghosts_changed,
