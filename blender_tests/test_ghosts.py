@@ -290,7 +290,7 @@ def test_panel_draws_controls_and_error_readout(walker):
     show(arm)
     log = []
     panel = type("P", (), {"layout": _Layout(log),
-                           "_draw_readout": bpy.types.DEFTNET_PT_ghosts._draw_readout})()
+                           "_draw_readout": staticmethod(bpy.types.DEFTNET_PT_ghosts._draw_readout)})()
     bpy.types.DEFTNET_PT_ghosts.draw(panel, bpy.context)
     ops = {x[1] for x in log if x[0] == "operator"}
     assert {"deftnet.show_ghosts", "deftnet.clear_ghosts", "deftnet.bake_predictions"} <= ops
