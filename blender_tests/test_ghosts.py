@@ -56,9 +56,11 @@ def show(arm):
     assert bpy.ops.deftnet.show_ghosts() == {'FINISHED'}
 
 
-def test_ghost_vertices_equal_predictor_output_in_world(walker):
+@pytest.mark.parametrize("baked", [False, True], ids=["on_the_fly", "baked"])
+def test_ghost_vertices_equal_predictor_output_in_world(walker, baked):
     arm, pred = walker
     scene = bpy.context.scene
+    scene.deftnet.ghosts.bake_on_show = baked
     arm.location = (0.5, -2.0, 0.0)                  # world != armature space
     arm.rotation_euler = (0.0, 0.0, 0.6)
     bpy.context.view_layer.update()
@@ -66,6 +68,7 @@ def test_ghost_vertices_equal_predictor_output_in_world(walker):
     scene.frame_set(frame)
     show(arm)
     data = ghosts.readout()["data"]
+    assert data.baked_fraction("deftnet") == (1.0 if baked else pytest.approx(0.0, abs=0.02))
     first = data.first
     hist = np.array([blender_joints(arm, f) for f in range(first, frame + 1)])
     scene.frame_set(frame)
@@ -161,6 +164,7 @@ def test_history_too_short_hides_model_ghosts_only(walker):
 def test_bake_matches_on_the_fly_and_undo_invalidates(walker):
     arm, _ = walker
     scene = bpy.context.scene
+    scene.deftnet.ghosts.bake_on_show = False
     scene.frame_set(100)
     show(arm)
     fly, _ = world_verts("histrep:12")

@@ -29,6 +29,7 @@ TRUTH = "ground_truth"
 MODELS = ("histrep", "deftnet")                  # keys of models.json, in display order
 ROW_LABELS = {TRUTH: "Truth", "histrep": "HistRep", "deftnet": "DeFT-Net"}
 SIDES = 4
+AUTO_BAKE_FRAMES = 3000                          # Show Ghosts bakes actions up to this long
 TOPOLOGY = preview.stick_topology(CANONICAL_PARENTS, SIDES)
 
 

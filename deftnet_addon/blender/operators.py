@@ -168,7 +168,18 @@ class DEFTNET_OT_show_ghosts(_ArmatureActionOperator, bpy.types.Operator):
     bl_label = "Show Ghosts"
 
     def run(self, context, obj, action):
-        ghosts.show(context.scene, obj)
+        scene = context.scene
+        ghosts.show(scene, obj)
+        data = ghosts.readout().get("data")
+        if scene.deftnet.ghosts.bake_on_show and data is not None \
+                and len(data.positions) <= ghosts.AUTO_BAKE_FRAMES:
+            wm = context.window_manager
+            wm.progress_begin(0.0, 1.0)
+            try:
+                ghosts.bake(scene, obj, progress=wm.progress_update)
+            finally:
+                wm.progress_end()
+            ghosts.update(scene)
         state = ghosts.readout()
         for row, msg in state.get("messages", {}).items():
             self.report({'WARNING'}, f"{ghosts.ROW_LABELS.get(row, row)}: {msg}")

@@ -58,6 +58,10 @@ class DeftNetGhostSettings(bpy.types.PropertyGroup):
     thickness: bpy.props.FloatProperty(
         name="Thickness", default=0.012, min=0.001, max=0.1, precision=3,
         update=_ghosts_changed, description="Stick radius as a fraction of the figure's height")
+    bake_on_show: bpy.props.BoolProperty(
+        name="Bake on Show", default=True,
+        description="Show Ghosts also bakes the whole action's predictions when it is short "
+                    "(at most 3000 frames), so scrubbing never waits for a prediction")
     color_deftnet: _color("DeFT-Net Colour", ROW_COLORS["deftnet"], "Colour of DeFT-Net's ghosts")
     color_histrep: _color("HistRep Colour", ROW_COLORS["histrep"], "Colour of HistRep's ghosts")
     color_ground_truth: _color("Truth Colour", ROW_COLORS["ground_truth"],
