@@ -223,3 +223,22 @@ def test_bad_usage_exits_2(tmp_path, args):
     code, report, out = run_batch(tmp_path, *args, report=False)
     assert code == 2, out
     assert "usage: batch_retime.py" in out
+
+
+def test_in_blender_run_uses_the_installed_extension(empty_scene, tmp_path, capsys):
+    """Run inside a Blender where the extension is enabled (this test session): the batch
+    must use the installed package, not the repository copy."""
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    try:
+        import batch_retime
+    finally:
+        sys.path.pop(0)
+    report = tmp_path / "r.json"
+    code = batch_retime.main([os.path.join(SAMPLE_RIGS, "unreal_walk.blend"), "--output-dir",
+                              str(tmp_path / "out"), "--report", str(report), "--period", "28"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "using the installed extension bl_ext.user_default.deftnet" in out
+    (entry,) = json.loads(report.read_text())["results"]
+    assert entry["ok"] and entry["period"] == 28.0
+    bpy.ops.wm.read_homefile(use_empty=True)
