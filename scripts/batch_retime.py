@@ -198,7 +198,9 @@ class Batch:
         action.use_fake_user = True            # keep the source in the saved file
         self.anim_io.assign_action(obj, new_action, slot)
         scene = self.bpy.context.scene
-        scene.frame_start, scene.frame_end = int(result.contacts[0]), int(result.contacts[-1])
+        # a seamless loop's last frame repeats its first: play up to the frame before it
+        scene.frame_start = int(result.contacts[0])
+        scene.frame_end = int(result.contacts[-1]) - (1 if args.loop else 0)
         entry.update(action=new_action.name, cycle_lengths=[float(x) for x in result.cycle_lengths],
                      period=float(result.period),
                      frames=[int(result.motion.frames[0]), int(result.motion.frames[-1])])

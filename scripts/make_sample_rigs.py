@@ -23,6 +23,10 @@ unreal_walk.blend      Unreal mannequin    30    quaternion, spine YXZ, legs ZYX
 dance_step.blend       Bandai-Namco        30    quaternion, right foot XZY, toes axis-angle
 =====================  ==================  ====  ========================================
 
+Run it with the oldest supported Blender (the 4.2 wheel: ``/work/venvs/bl42``): a file saved
+by 4.2 opens in every later version (its actions are converted to slotted ones on load),
+while one saved by 4.4+ holds slotted actions that 4.2 cannot read.
+
 The source actions carry **no** contact markers, so contact detection is what finds them;
 the known right-foot heel-strike frames are written to ``sample_rigs/contacts.json``
 (``{file: {"armature", "action", "fps", "frame_range", "contacts": [...]}}``).
