@@ -25,7 +25,8 @@ dance_step.blend       Bandai-Namco        30    quaternion, right foot XZY, toe
 
 Run it with the oldest supported Blender (the 4.2 wheel: ``/work/venvs/bl42``): a file saved
 by 4.2 opens in every later version (its actions are converted to slotted ones on load),
-while one saved by 4.4+ holds slotted actions that 4.2 cannot read.
+while 4.4+ write slotted actions (and 5.0+ a new file header) that 4.2 cannot read; so the
+script refuses newer versions unless ``--any-version`` is given.
 
 The source actions carry **no** contact markers, so contact detection is what finds them;
 the known right-foot heel-strike frames are written to ``sample_rigs/contacts.json``
@@ -561,7 +562,12 @@ def make_rig(spec, extra=0, frame_start=1):
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="make_sample_rigs.py", description=__doc__.split("\n")[0])
     parser.add_argument("--output-dir", default=os.path.join(_bpy_env.ROOT, "sample_rigs"))
+    parser.add_argument("--any-version", action="store_true",
+                        help="allow a Blender newer than 4.3 (its files do not open in 4.2)")
     args = parser.parse_args(_bpy_env.script_args() if argv is None else argv)
+    if bpy.app.version >= (4, 4, 0) and not args.any_version:
+        parser.error(f"Blender {bpy.app.version_string} writes files that Blender 4.2 cannot "
+                     "read; run this with the 4.2 wheel (or pass --any-version)")
     os.makedirs(args.output_dir, exist_ok=True)
     known = {}
     for spec in RIGS:
