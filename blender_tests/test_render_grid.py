@@ -140,3 +140,39 @@ def test_script_renders_bvh_and_fails_cleanly(tmp_path):
         proc = _script(WALK, "--output", str(out), "--rows", "ground_truth,deftnet")
         assert proc.returncode == 1
         assert "model file missing" in proc.stderr or "onnxruntime is not available" in proc.stderr
+
+
+RIGS = ("metarig_walk.blend", "mixamo_walk.blend", "unreal_walk.blend", "dance_step.blend")
+
+
+@pytest.mark.parametrize("rig", RIGS)
+def test_sample_rigs_show_ghosts_and_render(rig, tmp_path):
+    import json
+    from helpers import SAMPLE_RIGS, activate
+    info = json.load(open(os.path.join(SAMPLE_RIGS, "contacts.json")))[rig]
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLE_RIGS, rig))
+    ghosts.invalidate()
+    make_predictor()
+    try:
+        arm = bpy.data.objects[info["armature"]]
+        activate(arm)
+        scene = bpy.context.scene
+        scene.frame_set(info["frame_range"][1] - 30)
+        assert bpy.ops.deftnet.show_ghosts() == {'FINISHED'}
+        visible = [o for o in ghosts.ghost_objects(scene).values() if not o.hide_viewport]
+        assert len(visible) == 18, ghosts.readout()["messages"]
+        before = snapshot()
+        out = str(tmp_path / "g.png")
+        try:
+            result = render.render_grid(arm, arm.animation_data.action, out,
+                                        rows="original,retimed,histrep,deftnet")
+        except render.GridError as err:            # a short clip: DeFT's dual window is long
+            assert "history too short for DeFT-Net" in str(err)
+            assert snapshot() == before
+            result = render.render_grid(arm, arm.animation_data.action, out,
+                                        rows="original,retimed,histrep")
+        assert snapshot() == before
+        check_cells(result)
+        ghosts.clear(scene)
+    finally:
+        ghosts.set_predictor(None)

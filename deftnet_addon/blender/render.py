@@ -136,6 +136,8 @@ def build_rows(obj, action, rows, frames=None, start=None):
                                             root=pipeline.root_index(motion),
                                             up=pipeline.armature_up(obj))
             series[row] = (int(res.motion.frame_start), _world(obj, res.motion), res.contacts)
+    lo = max([f0 for f0, _, _ in series.values()] + [first])
+    hi = min([f0 + len(pos) - 1 for f0, pos, _ in series.values()] + [last])
     predicted = [r for r in rows if r in PREDICTED]
     preds = {}
     if predicted:
@@ -146,9 +148,11 @@ def build_rows(obj, action, rows, frames=None, start=None):
             if model in data.failed:
                 raise GridError(data.failed[model])
             need[model] = data.first + data.first_predictable(model)
-        if start is None:
-            start = (min(frames) - 1) if frames else max(max(need.values()), (first + last) // 2 - int(fps / 2))
-            start = min(start, last - 1)
+        if start is None and frames:
+            start = min(frames) - 1
+        elif start is None:               # mid-action, with a second of future in every row
+            start = min(max(max(need.values()), (lo + hi) // 2 - int(fps / 2)),
+                        hi - int(np.ceil(fps)))
         start = int(start)
         for model in predicted:
             if start < need[model]:
@@ -169,8 +173,6 @@ def build_rows(obj, action, rows, frames=None, start=None):
             t = (np.asarray(frames, float) - start) * data.model_fps / fps
             preds[model] = preview.sample_frames(seq, t)[0]
     if frames is None:
-        lo = max(f0 for f0, _, _ in series.values())
-        hi = min(f0 + len(pos) - 1 for f0, pos, _ in series.values())
         frames = []
         if "retimed" in series:                       # two cycles in quarter-cycle steps
             rc = series["retimed"][2]
