@@ -334,6 +334,10 @@ def render_grid(obj, action, path, rows="ground_truth,histrep,deftnet", frames=N
             contact = any(cells[r][1][c] for r in rows)
             _text(scene, f"frame {f}", text, (c * cell_w, -0.5 * height, 0.5 * top),
                   0.1 * height, color=CONTACT_COLOR if contact else (0.05, 0.05, 0.05))
+        if any(cells[r][1].any() for r in rows):
+            _text(scene, "legend", "red bar: right-foot\ncontact",
+                  (-0.5 * cell_w - 0.05 * height, -0.5 * height, 0.5 * top), 0.07 * height,
+                  align='RIGHT', color=CONTACT_COLOR)
         report(0.5)
         # camera and render settings
         width_u = left + n_cols * cell_w
