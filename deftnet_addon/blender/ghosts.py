@@ -397,6 +397,8 @@ def _tag_redraw():
     if wm is None:
         return
     for window in wm.windows:
+        if window.screen is None:
+            continue
         for area in window.screen.areas:
             if area.type == 'VIEW_3D':
                 area.tag_redraw()
@@ -459,8 +461,11 @@ def settings_changed(scene):
 # ---- handlers -------------------------------------------------------------------------------
 @persistent
 def _on_frame_change(scene, depsgraph=None):
-    if scene.deftnet.ghosts.enabled:
-        update(scene)
+    try:
+        if scene.deftnet.ghosts.enabled:
+            update(scene)
+    except (ReferenceError, RuntimeError, AttributeError) as exc:   # never break playback
+        _state.update(errors={}, messages={"all": f"ghosts not updated: {exc}"})
 
 
 @persistent
@@ -473,9 +478,10 @@ def _on_load(*_args):
 
 
 @persistent
-def _on_undo_redo(scene, *_args):
+def _on_undo_redo(*_args):
     invalidate()
-    if scene is not None and scene.deftnet.ghosts.enabled:
+    scene = bpy.context.scene
+    if scene is not None and scene.deftnet.ghosts.enabled and ghost_objects(scene):
         update(scene)
 
 
