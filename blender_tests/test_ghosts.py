@@ -180,6 +180,18 @@ def test_bake_matches_on_the_fly_and_undo_invalidates(walker):
     np.testing.assert_allclose(baked, fly, atol=1e-3 * data.height)
     ghosts._on_undo_redo(scene)                      # what undo_post/redo_post run
     assert ghosts._cache[key].baked_fraction("histrep") < 0.05
+    # and a real undo step
+    ghosts.bake(scene)
+    assert ghosts._cache[key].baked_fraction("histrep") == 1.0
+    name = arm.name
+    bpy.ops.ed.undo_push(message="before")
+    bpy.context.scene.frame_set(104)
+    bpy.ops.ed.undo_push(message="after")
+    bpy.ops.ed.undo()
+    arm = bpy.data.objects[name]
+    key = ghosts.data_key(arm, arm.animation_data.action)
+    assert key not in ghosts._cache or ghosts._cache[key].baked_fraction("histrep") < 0.05
+    assert len(ghosts.ghost_objects(bpy.context.scene)) == 18
 
 
 def test_bad_input_is_reported_and_scene_unchanged(walker):
