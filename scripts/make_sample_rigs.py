@@ -253,7 +253,7 @@ def two_bone_ik(hip, ankle, l1, l2, pole):
     return hip + l1 * (cos_a[:, None] * u + sin_a[:, None] * n)
 
 
-def aim(rest_rot, rest_dir, new_dir, lateral=(1.0, 0.0, 0.0)):
+def aim(rest_dir, new_dir, lateral=(1.0, 0.0, 0.0)):
     """Global delta rotations (F, 3, 3) turning a bone along ``rest_dir`` to ``new_dir`` with
     its bend axis kept as close as possible to ``lateral``."""
     def frame(d):
@@ -347,8 +347,8 @@ def solve_legs(pose, ankles, foot_rots, hip_z):
         forward = np.array([0.0, -1.0, 0.0])
         knee = two_bone_ik(hip, ankles[side], l1, l2, forward)
         rest_dir = pose.rest[f"thigh_{side}"][:3, 1]
-        pose.delta[f"thigh_{side}"] = aim(None, rest_dir, knee - hip)
-        pose.delta[f"shin_{side}"] = aim(None, pose.rest[f"shin_{side}"][:3, 1], ankles[side] - knee)
+        pose.delta[f"thigh_{side}"] = aim(rest_dir, knee - hip)
+        pose.delta[f"shin_{side}"] = aim(pose.rest[f"shin_{side}"][:3, 1], ankles[side] - knee)
         pose.delta[f"foot_{side}"] = foot_rots[side]
         pose.delta[f"toe_{side}"] = rot_z(np.arctan2(foot_rots[side][:, 1, 0],
                                                      foot_rots[side][:, 0, 0]))
