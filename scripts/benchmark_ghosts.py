@@ -1,7 +1,8 @@
 """Speed of the previews: milliseconds per ghost update (cached and uncached) and seconds per
 comparison-grid cell.
 
-    python scripts/benchmark_ghosts.py [INPUT.bvh|.blend] [--frames 60] [--threads 1] [--no-grid]
+    python scripts/benchmark_ghosts.py [INPUT.bvh|.blend] [--frames 60] [--threads 1]
+        [--model-dir DIR] [--no-grid]
     blender --background --python scripts/benchmark_ghosts.py -- [same]
 
 A ghost update is what the ``frame_change_post`` handler does on every frame change: look up
@@ -33,21 +34,26 @@ def main(argv=None):
     parser.add_argument("input", nargs="?", default=DEFAULT_INPUT)
     parser.add_argument("--frames", type=int, default=60, help="frame changes timed per case")
     parser.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads")
+    parser.add_argument("--model-dir", default="",
+                        help="models trained by scripts/training (default: the shipped ones)")
     parser.add_argument("--no-grid", action="store_true", help="skip the grid timing")
     args = parser.parse_args(_bpy_env.script_args() if argv is None else argv)
     bpy = _bpy_env.start_bpy()
     pkg, where = _bpy_env.deftnet()
-    registered = hasattr(bpy.types.Scene, "deftnet")
-    if not registered:
-        pkg.register()
     ghosts = _bpy_env.submodule(pkg, "blender.ghosts")
+    own = [] if hasattr(bpy.types.Scene, "deftnet") else \
+        [_bpy_env.submodule(pkg, "blender.properties"), ghosts]       # settings and handlers
+    for module in own:
+        module.register()
     render = _bpy_env.submodule(pkg, "blender.render")
     from render_grid import armature, load
     print(f"benchmark_ghosts: using {where}; input {args.input}")
     load(bpy, args.input)
     obj = armature(bpy, "")
     scene = bpy.context.scene
-    ghosts.get_predictor(args.threads)
+    if args.model_dir:
+        predict = _bpy_env.submodule(pkg, "core.predict")
+        ghosts.set_predictor(predict.Predictor(args.model_dir, threads=args.threads))
     ghosts._threads = lambda: args.threads
     predictor = ghosts.get_predictor(args.threads)
     ghosts.show(scene, obj)
@@ -111,8 +117,8 @@ def main(argv=None):
             print(f"  grid {rows}: {cells} cells, {res.size[0]}x{res.size[1]} px, {s:.2f} s "
                   f"= {s / cells:.3f} s per cell")
     ghosts.clear(scene)
-    if not registered:
-        pkg.unregister()
+    for module in reversed(own):
+        module.unregister()
     return 0
 
 
