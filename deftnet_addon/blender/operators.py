@@ -181,6 +181,10 @@ class DEFTNET_OT_show_ghosts(_ArmatureActionOperator, bpy.types.Operator):
                 wm.progress_end()
             ghosts.update(scene)
         state = ghosts.readout()
+        if data is not None and str(data.period_source).startswith("estimated"):
+            self.report({'WARNING'}, f"no right-foot contacts on {action.name}: DeFT-Net uses a "
+                                     f"gait period of {data.period:.1f} frames {data.period_source}"
+                                     f"; detect or mark contacts for a better one")
         for row, msg in state.get("messages", {}).items():
             self.report({'WARNING'}, f"{ghosts.ROW_LABELS.get(row, row)}: {msg}")
         return {'FINISHED'}
