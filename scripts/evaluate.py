@@ -49,6 +49,8 @@ def parse(argv=None):
     ap.add_argument("--model-dir", default=None)
     ap.add_argument("--stride", type=int, default=1, help="bvh: frames between window ends")
     ap.add_argument("--all-files", action="store_true", help="bvh: ignore the split")
+    ap.add_argument("--part", default="test", choices=("test", "validation", "train"),
+                    help="bvh: which part of the split to evaluate (default test)")
     ap.add_argument("--anchors", help="h36m: authors' anchor CSV (else contacts are detected)")
     ap.add_argument("--skeleton", default=None, help="h36m skeleton JSON")
     ap.add_argument("--actions", default=None, help="h36m: comma list (default all 15)")
@@ -67,7 +69,7 @@ def bvh_clips(args, cfg, retimed):
     files = mocap.list_bvh(args.data)
     if not files:
         raise SystemExit(f"no .bvh files under {args.data}")
-    test = [f for f in files if mocap.split_of(f, cfg.get("split", {})) == "test"]
+    test = [f for f in files if mocap.split_of(f, cfg.get("split", {})) == args.part]
     chosen = files if (args.all_files or not test) else test
     clips = []
     for rel in chosen:
@@ -78,7 +80,7 @@ def bvh_clips(args, cfg, retimed):
             continue
         c.name = rel
         clips.append(c)
-    return clips, ("test split" if chosen is test else "all files")
+    return clips, (f"{args.part} split" if chosen is test else "all files")
 
 
 def h36m_clips(args, cfg, retimed):

@@ -50,6 +50,8 @@ def parse(argv=None):
     ap.add_argument("--train-files", nargs="*", default=None, help="relative paths (smoke test)")
     ap.add_argument("--val-files", nargs="*", default=None)
     ap.add_argument("--val-stride", type=int, default=5)
+    ap.add_argument("--variant", choices=("original", "retimed"), default=None,
+                    help="training motion (default: original for histrep, retimed for deftnet)")
     return ap.parse_args(argv)
 
 
@@ -91,7 +93,7 @@ def main(argv=None):
     os.makedirs(args.out, exist_ok=True)
     cfg = load_config()
     mcfg = cfg["models"][args.model]
-    retimed = args.model == "deftnet"
+    retimed = (args.variant or ("retimed" if args.model == "deftnet" else "original")) == "retimed"
     joints = len(cfg["joints"])
     t0 = time.time()
     train_clips = datasets.load_clips(args.data, cfg["split"], "train", retimed, args.train_files)

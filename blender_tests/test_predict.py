@@ -1,0 +1,251 @@
+"""Predictors of the installed extension: ONNX sessions, inputs, rollout, errors, accuracy."""
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from helpers import MOCAP, installed
+
+predict = installed("core.predict")
+features = installed("core.features")
+windows = installed("core.windows")
+skeleton = installed("core.skeleton")
+bvh = installed("core.bvh")
+mocap = installed("core.mocap")
+h36m = installed("core.h36m")
+anchors = installed("core.anchors")
+dct = installed("core.dct")
+metrics = installed("core.metrics")
+config = installed("core.config")
+
+TEST_CLIP = os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_youthful_003.bvh")  # test split
+needs_mocap = pytest.mark.skipif(not os.path.isfile(TEST_CLIP), reason="shared mocap not found")
+
+
+@pytest.fixture(scope="module")
+def predictor():
+    return predict.Predictor(threads=1)
+
+
+@pytest.fixture(scope="module")
+def clip_world():
+    """World positions (Z up, metres, as Blender gives them) of a held-out test clip."""
+    if not os.path.isfile(TEST_CLIP):
+        pytest.skip("shared mocap not found")
+    m = bvh.read_bvh(TEST_CLIP)
+    yup_cm = features.canonical_positions(m)
+    zup_m = np.stack((yup_cm[..., 0], -yup_cm[..., 2], yup_cm[..., 1]), -1) / 100.0
+    return zup_m, m.fps
+
+
+def test_sessions_load_with_expected_shapes(predictor):
+    cfg = predictor.config
+    assert set(predictor.sessions) == {"histrep", "deftnet"}
+    j3 = 3 * len(cfg["joints"])
+    for name, d_in in (("histrep", j3), ("deftnet", 2 * j3)):
+        sess = predictor.sessions[name]
+        shape = sess.get_inputs()[0].shape
+        assert shape[1:] == [cfg["input_frames"], d_in]
+        y = predictor.run(name, np.zeros((3, cfg["input_frames"], d_in), np.float32))
+        assert y.shape == (3, cfg["output_frames"], j3)
+    assert tuple(cfg["joints"]) == skeleton.CANONICAL_JOINTS
+    assert predictor.ort_version == predict.onnxruntime_version()
+
+
+def test_model_files_are_small():
+    for f in ("histrep.onnx", "deftnet.onnx"):
+        assert os.path.getsize(os.path.join(config.MODELS_DIR, f)) < 10 * 2 ** 20
+
+
+@needs_mocap
+def test_predict_shapes_info_and_continuity(predictor, clip_world):
+    world, fps = clip_world
+    hist = world[:150]
+    for model in ("histrep", "deftnet"):
+        p = predictor.predict(hist, fps, model, period=33)
+        assert p.positions.shape == (25, 19, 3)
+        assert np.allclose(p.times, np.arange(1, 26) / 25.0)
+        # continuity: the first predicted pose is one 40 ms step from the last observed one
+        step = np.linalg.norm(p.positions[0] - hist[-1], axis=-1).mean()
+        assert step < 0.08, (model, step)
+        assert np.isfinite(p.positions).all()
+    assert p.info["period_source"] == "given" and p.info["shift"] >= 5
+
+
+@needs_mocap
+def test_rollout_first_pass_is_the_ten_frame_prediction(predictor, clip_world):
+    world, fps = clip_world
+    yup = features.world_to_yup_mm(features.resample(world, fps, 25.0), 2, 1000.0)[None, :100]
+    for model, shift in (("histrep", None), ("deftnet", 30)):
+        x, frame = windows.model_inputs(yup, 50, shift)
+        ten = frame.to_world(features.unflatten(predictor.run(model, x)))
+        ten_yup = features.world_to_yup_mm(ten, frame.up_axis, frame.unit_to_mm)
+        roll = predictor.rollout_yup(model, yup, 25, shift)
+        assert roll.shape == (1, 25, 19, 3)
+        assert np.abs(roll[:, :10] - ten_yup).max() < 1e-3
+
+
+@needs_mocap
+def test_period_estimated_without_contacts(predictor, clip_world):
+    world, fps = clip_world
+    p = predictor.predict(world[:200], fps, "deftnet")
+    assert p.info["period_source"].startswith("estimated")
+    assert 18 < p.info["period"] < 40          # a walking cycle at 25 fps
+    c = predictor.predict(world[:200], fps, "deftnet", contacts=[10, 43, 76, 109])
+    assert c.info["period_source"] == "contacts" and abs(c.info["period"] - 33 * 25 / fps) < 1e-9
+
+
+@needs_mocap
+def test_learned_models_beat_zero_velocity_on_held_out_clip(predictor):
+    clip = mocap.load_bvh_clip(TEST_CLIP)
+    shift = predictor.shift_for("deftnet", clip.period)
+    need = 50 + shift
+    ends = mocap.window_ends(len(clip.positions), need, 25, stride=4)
+    assert len(ends) >= 5
+    hist = clip.positions[ends[:, None] - need + 1 + np.arange(need)]
+    gt = clip.positions[ends[:, None] + 1 + np.arange(25)]
+    zero = metrics.mpjpe_per_frame(np.repeat(hist[:, -1:], 25, 1), gt)
+    hr = metrics.mpjpe_per_frame(predictor.rollout_yup("histrep", hist[:, -50:], 25), gt)
+    dn = metrics.mpjpe_per_frame(predictor.rollout_yup("deftnet", hist, 25, shift), gt)
+    assert (hr < zero).all() and (dn < zero).all()
+    assert hr.mean() < 0.5 * zero.mean() and dn.mean() < 0.5 * zero.mean()
+
+
+@needs_mocap
+def test_predict_action_matches_single_predictions(predictor, clip_world):
+    world, fps = clip_world
+    at, batch = predictor.predict_action(world, fps, "deftnet", at=[120, 150], period=33)
+    one = predictor.predict(world[:151], fps, "deftnet", period=33)
+    assert list(at) == [120, 150]
+    assert np.abs(batch.positions[1] - one.positions).max() < 1e-4
+
+
+def test_history_too_short_says_how_many_frames(predictor):
+    hist = np.zeros((40, 19, 3))
+    hist[:, :, 2] = np.linspace(0, 1, 19)
+    with pytest.raises(windows.HistoryError, match=r"needs 50 frames"):
+        predictor.predict(hist, 25.0, "histrep")
+    with pytest.raises(windows.HistoryError, match=r"needs 85 frames at 25 fps"):
+        predictor.predict(np.zeros((60, 19, 3)), 25.0, "deftnet", period=30)
+
+
+def test_nan_input_is_reported(predictor):
+    hist = np.random.default_rng(0).normal(size=(60, 19, 3))
+    hist[5, 3, 1] = np.nan
+    with pytest.raises(predict.PredictError, match="NaN"):
+        predictor.predict(hist, 25.0, "histrep")
+
+
+def test_unmappable_rig_names_missing_joints():
+    names = ["Hips", "Spine", "Spine1", "Neck", "LeftArm", "LeftForeArm", "LeftHand",
+             "RightArm", "RightForeArm", "RightHand", "LeftUpLeg", "LeftLeg", "LeftFoot",
+             "RightUpLeg", "RightLeg", "RightFoot"]
+    with pytest.raises(skeleton.MappingError, match=r"head.*toe_l.*toe_r"):
+        skeleton.map_bones(names)
+
+
+def test_missing_and_corrupt_model_files(tmp_path):
+    shutil.copy(os.path.join(config.MODELS_DIR, "models.json"), tmp_path / "models.json")
+    with pytest.raises(predict.PredictError, match="model file missing"):
+        predict.Predictor(str(tmp_path))
+    (tmp_path / "histrep.onnx").write_bytes(b"not an onnx file")
+    with pytest.raises(predict.PredictError, match="corrupt"):
+        predict.Predictor(str(tmp_path), models=["histrep"])
+    with pytest.raises(config.ModelConfigError, match="not found"):
+        predict.Predictor(str(tmp_path / "nowhere"))
+
+
+def test_old_onnxruntime_is_reported_with_its_version():
+    version = predict.onnxruntime_version()
+    assert version
+    with pytest.raises(predict.PredictError, match=rf"onnxruntime {version} is too old"):
+        predict._import_ort("999.0")
+
+
+def test_features_round_trip_and_reference_frame():
+    rng = np.random.default_rng(3)
+    pose = np.zeros((19, 3))
+    j = {n: i for i, n in enumerate(skeleton.CANONICAL_JOINTS)}
+    pose[j["hip_l"]], pose[j["hip_r"]] = [0.1, 0, 0.9], [-0.1, 0, 0.9]    # faces -Y in Z-up
+    pose[j["shoulder_l"]], pose[j["shoulder_r"]] = [0.2, 0, 1.4], [-0.2, 0, 1.4]
+    pose[j["hips"]] = [0.0, 0.0, 0.95]
+    world = pose[None] + rng.normal(scale=0.01, size=(30, 19, 3))
+    world[-1] = pose + [1.0, 2.0, 0.0]
+    frame = features.model_frame(world[-1], up_axis=2, unit_to_mm=1000.0)
+    model = frame.to_model(world)
+    assert np.abs(model[-1, j["hips"]]).max() < 1e-9
+    across = model[-1, j["hip_l"]] - model[-1, j["hip_r"]]
+    assert across[0] > 0 and abs(across[2]) < 1e-9          # left is +X, so forward is +Z
+    assert np.abs(frame.to_world(model) - world).max() < 1e-12
+
+
+def test_resample_to_model_rate_is_end_aligned():
+    x = np.arange(61, dtype=float)[:, None]                 # 1 s at 60 fps
+    y = features.resample(x, 60.0, 25.0)
+    assert len(y) == 26 and y[-1, 0] == 60 and np.allclose(np.diff(y[:, 0]), 2.4)
+
+
+def test_dct_is_orthonormal():
+    c = dct.dct_matrix(20)
+    assert np.allclose(c @ c.T, np.eye(20)) and np.allclose(dct.idct_matrix(20), c.T)
+
+
+@needs_mocap
+def test_bvh_reader_position_channel_conventions():
+    m = bvh.read_bvh(os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_normal_001.bvh"))
+    assert m.fps == 30.0 and m.num_frames == 273
+    pos = features.canonical_positions(m)
+    thigh = np.linalg.norm(pos[:, 12] - pos[:, 11], axis=-1)     # hip_l -> knee_l
+    assert abs(thigh.mean() - 39.0811) < 0.1 and thigh.std() < 0.1   # OFFSET, not doubled
+    c = bvh.read_bvh(os.path.join(MOCAP, "cmu_cc", "007_01.bvh"))
+    assert c.fps == 60.0 and len(c.bone_names) == 101
+    hips = features.canonical_positions(c)[:, 0]
+    assert 90 < hips[:, 1].mean() < 115                        # root channels added to OFFSET
+
+
+def _write_h36m(root, subject, action, sub, frames, seed):
+    rng = np.random.default_rng(seed)
+    rows = np.zeros((frames, 99))
+    t = np.arange(frames) / 50.0
+    rows[:, 3:] = 0.3 * np.sin(2 * np.pi * t[:, None] + rng.uniform(0, 6, 96))
+    rows[:, :3] = rng.normal(scale=100.0, size=3)
+    d = root / subject
+    d.mkdir(parents=True, exist_ok=True)
+    np.savetxt(d / f"{action}_{sub}.txt", rows, delimiter=",", fmt="%.7f")
+    return rows
+
+
+def test_h36m_reader_fk_and_test_windows(tmp_path):
+    sk_path = os.path.join(os.path.dirname(MOCAP), "h36m_skeleton.json")
+    if not os.path.isfile(sk_path):
+        pytest.skip("h36m_skeleton.json not found")
+    sk = h36m.load_skeleton(sk_path)
+    rows = _write_h36m(tmp_path, "S5", "walking", 1, 700, 0)
+    _write_h36m(tmp_path, "S5", "walking", 2, 800, 1)
+    files = h36m.list_files(str(tmp_path), ["S5"])
+    assert set(files) == {("S5", "walking", 1), ("S5", "walking", 2)}
+    back = h36m.read_expmap(files[("S5", "walking", 1)])
+    assert back.shape == (700, 99) and np.allclose(back, rows, atol=1e-6)
+    pos = h36m.forward_kinematics(back[::2], sk)
+    assert pos.shape == (350, 32, 3)
+    assert np.abs(pos[:, [0, 1, 6, 11]] - pos[:1, [0, 1, 6, 11]]).max() < 1e-3  # fixed joints
+    assert h36m.joints22(pos).shape == (350, 22, 3)
+    full = h36m.rebuild32(h36m.joints22(pos), pos, sk)
+    assert np.allclose(full[:, 16], full[:, 13]) and np.allclose(full[:, 31], full[:, 30])
+    s1, s2 = h36m.test_indices_256(350, 400)
+    assert len(s1) == len(s2) == 128 and s1.min() >= 16 and s1.max() < 200
+    assert np.array_equal(s1, h36m.test_indices_256(350, 400)[0])      # fresh seed each call
+    from_motion = installed("core.motion").joint_positions(h36m.to_motion(back, sk))
+    assert np.abs(from_motion - h36m.forward_kinematics(back, sk)).max() < 1e-2
+
+
+def test_anchor_csv_reader(tmp_path):
+    path = tmp_path / "anchors.csv"
+    path.write_text("File,Period,mp4,mp4_2,Start Frame,f1,f2\n"
+                    "walking1_s5.txt,72.5,a.mp4,b.mp4,0,101,173,\n"
+                    "walkingtogether2_s5.txt,81,c.mp4,d.mp4,0,90,171\n")
+    table = anchors.read_anchors(str(path))
+    assert table["walking1_s5.txt"] == (72, [0, 101, 173])
+    assert table[anchors.anchor_key("S5", "walkingtogether", 2)] == (81, [0, 90, 171])
