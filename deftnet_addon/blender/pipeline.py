@@ -5,7 +5,7 @@ import numpy as np
 from ..core import contacts as core_contacts
 from ..core import retime as core_retime
 from ..core import skeleton
-from ..core.motion import joint_positions
+from ..core.motion import joint_positions, subset
 from . import anim_io, markers
 
 
@@ -50,6 +50,7 @@ def detect(obj, action=None, foot_override=""):
     """Detected right-foot contact frames of ``action`` on armature ``obj``."""
     motion, _ = anim_io.read_motion(obj, action)
     foot, toe, hip = foot_bones(obj, foot_override)
+    motion = subset(motion, [foot] + ([toe] if toe else []))      # FK of the leg chain only
     heads, tails = joint_positions(motion, tails=True)
     toe_pos = tails[:, motion.bone_index(foot)] if toe is None else heads[:, motion.bone_index(toe)]
     found = core_contacts.detect_contacts(

@@ -72,36 +72,70 @@ def rest_pose(motion):
     return rot, np.zeros((f, b, 3)), np.ones((f, b, 3))
 
 
+def _pose_transforms(motion, frames=None):
+    """Armature-space pose rotations*scales (B, F, 3, 3) and heads (B, F, 3), bone-major so
+    every bone's slice is contiguous in the FK chain."""
+    sel = slice(None) if frames is None else frames
+    basis = quat.to_matrix(np.swapaxes(motion.rotations[sel], 0, 1))          # (B, F, 3, 3)
+    basis *= np.swapaxes(motion.scales[sel], 0, 1)[..., None, :]
+    loc = np.swapaxes(motion.locations[sel], 0, 1)                            # (B, F, 3)
+    b, f = basis.shape[:2]
+    rest = motion.rest
+    rot = np.empty((b, f, 3, 3))
+    head = np.empty((b, f, 3))
+    for i, p in enumerate(motion.parents):
+        rel = rest[i] if p < 0 else np.linalg.inv(rest[p]) @ rest[i]
+        local_rot = rel[:3, :3] @ basis[i]
+        # Blender ignores location on connected bones
+        local_head = (np.broadcast_to(rel[:3, 3], (f, 3)) if motion.connected[i]
+                      else loc[i] @ rel[:3, :3].T + rel[:3, 3])
+        if p < 0:
+            rot[i], head[i] = local_rot, local_head
+        else:
+            rot[i] = rot[p] @ local_rot
+            head[i] = (rot[p] @ local_head[..., None])[..., 0] + head[p]
+    return rot, head
+
+
 def pose_matrices(motion, frames=None):
     """Armature-space pose matrices (F, B, 4, 4) of every bone (Blender ``PoseBone.matrix``)."""
-    sel = slice(None) if frames is None else frames
-    rot = motion.rotations[sel]
-    loc = motion.locations[sel].copy()
-    scl = motion.scales[sel]
-    loc[:, motion.connected] = 0.0            # Blender ignores location on connected bones
-    f, b = rot.shape[:2]
-    basis = np.zeros((f, b, 4, 4))
-    basis[..., :3, :3] = quat.to_matrix(rot) * scl[..., None, :]
-    basis[..., :3, 3] = loc
-    basis[..., 3, 3] = 1.0
-    rest = motion.rest
-    out = np.empty_like(basis)
-    for i, p in enumerate(motion.parents):
-        if p < 0:
-            out[:, i] = rest[i] @ basis[:, i]
-        else:
-            rel = np.linalg.inv(rest[p]) @ rest[i]
-            out[:, i] = out[:, p] @ (rel @ basis[:, i])
+    rot, head = _pose_transforms(motion, frames)
+    b, f = rot.shape[:2]
+    out = np.zeros((f, b, 4, 4))
+    out[..., :3, :3] = np.swapaxes(rot, 0, 1)
+    out[..., :3, 3] = np.swapaxes(head, 0, 1)
+    out[..., 3, 3] = 1.0
     return out
 
 
 def joint_positions(motion, frames=None, tails=False):
     """Armature-space bone head positions (F, B, 3); with ``tails`` also tails (F, B, 3)."""
-    m = pose_matrices(motion, frames)
-    heads = m[..., :3, 3]
+    rot, head = _pose_transforms(motion, frames)
+    heads = np.ascontiguousarray(np.swapaxes(head, 0, 1))
     if not tails:
         return heads
-    return heads, heads + m[..., :3, 1] * motion.lengths[None, :, None]
+    y_axis = np.swapaxes(rot[..., :, 1], 0, 1)
+    return heads, heads + y_axis * motion.lengths[None, :, None]
+
+
+def subset(motion, names):
+    """The Motion of bones ``names`` and their ancestors only (parents first, as before), so
+    FK of a few bones does not pay for the whole rig."""
+    keep = set()
+    for name in names:
+        i = motion.bone_index(name)
+        while i >= 0 and i not in keep:
+            keep.add(i)
+            i = int(motion.parents[i])
+    idx = sorted(keep)
+    new_index = {old: k for k, old in enumerate(idx)}
+    return replace(
+        motion, bone_names=[motion.bone_names[i] for i in idx],
+        parents=np.array([new_index[motion.parents[i]] if motion.parents[i] >= 0 else -1
+                          for i in idx]),
+        rest=motion.rest[idx], lengths=motion.lengths[idx], rotations=motion.rotations[:, idx],
+        locations=motion.locations[:, idx], scales=motion.scales[:, idx],
+        connected=motion.connected[idx])
 
 
 def transform_points(matrix, points):

@@ -13,9 +13,11 @@ _EPS = 1e-12
 def normalize(q):
     """Return ``q`` scaled to unit length (zero quaternions become identity)."""
     q = np.asarray(q, dtype=np.float64)
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
-    out = np.where(n > _EPS, q / np.maximum(n, _EPS), 0.0)
-    out[..., 0] = np.where(n[..., 0] > _EPS, out[..., 0], 1.0)
+    n = np.sqrt(np.einsum("...i,...i->...", q, q))[..., None]
+    ok = n > _EPS
+    out = q / np.where(ok, n, 1.0)
+    if not ok.all():
+        out = np.where(ok, out, np.array([1.0, 0.0, 0.0, 0.0]))
     return out
 
 
@@ -104,12 +106,21 @@ def from_euler(angles, order="XYZ"):
 
 def to_matrix(q):
     """3x3 rotation matrices (..., 3, 3) for unit quaternions."""
-    w, x, y, z = np.moveaxis(normalize(q), -1, 0)
-    return np.stack((
-        np.stack((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)), -1),
-        np.stack((2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)), -1),
-        np.stack((2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)), -1),
-    ), axis=-2)
+    q = normalize(q)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
+    m = np.empty(q.shape[:-1] + (3, 3))
+    m[..., 0, 0] = 1 - 2 * (yy + zz)
+    m[..., 0, 1] = 2 * (xy - wz)
+    m[..., 0, 2] = 2 * (xz + wy)
+    m[..., 1, 0] = 2 * (xy + wz)
+    m[..., 1, 1] = 1 - 2 * (xx + zz)
+    m[..., 1, 2] = 2 * (yz - wx)
+    m[..., 2, 0] = 2 * (xz - wy)
+    m[..., 2, 1] = 2 * (yz + wx)
+    m[..., 2, 2] = 1 - 2 * (xx + yy)
+    return m
 
 
 def from_matrix(m):
@@ -154,9 +165,11 @@ def make_continuous(q, axis=0):
     q = np.array(q, dtype=np.float64)
     q = np.moveaxis(q, axis, 0)
     if len(q) > 1:
-        dots = np.sum(q[1:] * q[:-1], axis=-1)
-        flips = np.cumprod(np.where(dots < 0.0, -1.0, 1.0), axis=0)
-        q[1:] *= flips[..., None]
+        dots = np.einsum("...i,...i->...", q[1:], q[:-1])
+        flipped = dots < 0.0
+        if flipped.any():
+            flips = np.cumprod(np.where(flipped, -1.0, 1.0), axis=0)
+            q[1:] *= flips[..., None]
     return np.moveaxis(q, 0, axis)
 
 
