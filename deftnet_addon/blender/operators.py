@@ -156,7 +156,9 @@ class DEFTNET_OT_retime(_ArmatureActionOperator, bpy.types.Operator):
             wm.progress_end()
         anim_io.assign_action(obj, new_action, slot)
         scene = context.scene
-        scene.frame_start, scene.frame_end = int(result.contacts[0]), int(result.contacts[-1])
+        # a seamless loop's last frame repeats its first: play up to the frame before it
+        scene.frame_start = int(result.contacts[0])
+        scene.frame_end = int(result.contacts[-1]) - (1 if self.loop else 0)
         self.report({'INFO'}, f"{new_action.name}: {len(result.contacts) - 1} cycles of "
                               f"{result.period:.3g} frames")
         return {'FINISHED'}
