@@ -149,3 +149,18 @@ def test_fk_matches_blender_on_imported_bvh(empty_scene, name):
     theirs = _blender_heads(obj, motion.frames[frames])
     scale = np.ptp(theirs.reshape(-1, 3), axis=0).max()
     assert np.abs(ours[:, order] - theirs).max() < 1e-5 * scale
+
+
+def test_axis_angle_keys_stay_continuous_through_the_rest_pose(empty_scene):
+    obj = _build_chain()
+    action = _key_random(obj)
+    motion, animated = anim_io.read_motion(obj, action)
+    i = motion.bone_names.index("bone4")                     # the AXIS_ANGLE bone
+    swing = np.linspace(-0.6, 0.6, motion.num_frames)        # passes through the rest pose
+    motion.rotations[:, i] = quat.from_axis_angle(np.tile([[1.0, 0.0, 0.0]], (len(swing), 1)), swing)
+    new, _ = anim_io.write_action(obj, motion, animated, "axis_angle")
+    curves = [fc for fc in anim_io.action_fcurves(new, obj)
+              if fc.data_path.endswith('["bone4"].rotation_axis_angle')]
+    keys = np.array([[k.co[1] for k in fc.keyframe_points]
+                     for fc in sorted(curves, key=lambda fc: fc.array_index)])
+    assert np.abs(np.diff(keys, axis=1)).max() < 0.2

@@ -177,7 +177,11 @@ def _rotation_channels(motion, i, mode):
         return "rotation_quaternion", quat.make_continuous(q, axis=0)
     if mode == 'AXIS_ANGLE':
         angle, axis = quat.to_axis_angle(q)
-        return "rotation_axis_angle", np.concatenate((angle[:, None], axis), axis=1)
+        # keep the axis continuous through the rest pose: flip (axis, angle) together
+        dots = np.sum(axis[1:] * axis[:-1], axis=1)
+        flips = np.concatenate(([1.0], np.cumprod(np.where(dots < 0.0, -1.0, 1.0))))
+        return "rotation_axis_angle", np.concatenate(((angle * flips)[:, None],
+                                                      axis * flips[:, None]), axis=1)
     return "rotation_euler", np.unwrap(quat.to_euler(q, mode), axis=0)
 
 
