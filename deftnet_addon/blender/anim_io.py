@@ -217,13 +217,17 @@ def write_action(obj, motion, animated, name, cyclic=False, offset_bone=None):
                 kp = fc.keyframe_points
                 kp.add(len(frames))
                 co[:, 1] = data[:, axis]
-                kp.foreach_set("co", co.ravel())
+                flat = co.ravel()
+                kp.foreach_set("co", flat)
+                # keys go in already sorted and LINEAR, so instead of fc.update() (a sort and
+                # a handle recalculation, the slowest step here) the handles sit on their keys
+                kp.foreach_set("handle_left", flat)
+                kp.foreach_set("handle_right", flat)
                 kp.foreach_set("interpolation", interp)
                 if cyclic:
                     mod = fc.modifiers.new('CYCLES')
                     if prop == "location" and bone == offset_bone:
                         mod.mode_before = mod.mode_after = 'REPEAT_OFFSET'
-                fc.update()
     action.use_frame_range = True
     action.frame_start, action.frame_end = float(frames[0]), float(frames[-1])
     action.use_cyclic = bool(cyclic)
