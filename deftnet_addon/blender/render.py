@@ -6,8 +6,9 @@ the paper's Figure 2), ``ground_truth`` (the action, as the reference of predict
 ``histrep`` and ``deftnet`` (each model's 1-second forecast from the history that ends at
 ``start``). Every cell is laid out in one temporary scene and seen by one orthographic
 side-view camera, so every cell has exactly the same scale and view; row labels and frame
-numbers are text objects, each row has a floor line, and a red marker under the right foot
-flags the cell nearest to each right-foot contact. Everything temporary (scene, objects,
+numbers are text objects, each row has a floor line, a red marker under the right foot
+flags the cell nearest to each right-foot contact, and each forecast cell shows its MPJPE
+against the action. Everything temporary (scene, objects,
 meshes, camera, world, render result) is removed afterwards, so the user's scene is left as
 it was.
 """
@@ -116,7 +117,8 @@ def _contacts_of(obj, action):
 
 
 def build_rows(obj, action, rows, frames=None, start=None):
-    """``(frames, start, {row: (poses (C, J, 3) world, contact cells (C,) bool)}, fps)``."""
+    """``(frames, start, {row: (poses (C, J, 3) world, contact cells (C,) bool)}, fps,
+    {forecast row: MPJPE (C,) in mm against the action})``."""
     motion, _ = anim_io.read_motion(obj, action)
     base = _world(obj, motion)                         # raises MappingError
     first = int(round(motion.frame_start))
@@ -182,11 +184,14 @@ def build_rows(obj, action, rows, frames=None, start=None):
         if len(frames) < 3:
             frames = list(np.linspace(lo, hi, 6).round().astype(int))
     frames = [int(f) for f in frames]
-    out = {}
+    out, errors = {}, {}
     spacing = float(np.median(np.diff(frames))) if len(frames) > 1 else 1.0
     for row in rows:
         if row in preds:
             out[row] = (preds[row], np.zeros(len(frames), bool))
+            truth, valid = preview.sample_frames(base, np.asarray(frames, float) - first)
+            err = np.linalg.norm(preds[row] - truth, axis=-1).mean(axis=-1) * data.unit_to_mm
+            errors[row] = np.where(valid, err, np.nan)
             continue
         f0, pos, rc = series[row]
         t = np.asarray(frames, float) - f0
@@ -201,7 +206,7 @@ def build_rows(obj, action, rows, frames=None, start=None):
             if d.min() <= spacing / 2 + 1e-9:
                 flags[int(np.argmin(d))] = True
         out[row] = (values, flags)
-    return frames, start, out, fps
+    return frames, start, out, fps, errors
 
 
 # ---- layout and render ----------------------------------------------------------------------
@@ -287,7 +292,7 @@ def render_grid(obj, action, path, rows="ground_truth,histrep,deftnet", frames=N
         raise GridError("select an armature")
     if action is None:
         raise GridError(f"armature {obj.name!r} has no action")
-    frames, start, cells, fps = build_rows(obj, action, rows, parse_frames(frames), start)
+    frames, start, cells, fps, errors = build_rows(obj, action, rows, parse_frames(frames), start)
     report(0.3)
     allposes = np.concatenate([p for p, _ in cells.values()])
     height = preview.figure_height(allposes)
@@ -316,6 +321,10 @@ def render_grid(obj, action, path, rows="ground_truth,histrep,deftnet", frames=N
                 p = (poses[c] - centre) @ rot.T + np.array([c * cell_w, 0.0, z_base])
                 verts = preview.stick_vertices(p, CANONICAL_PARENTS, radius)
                 _mesh_object(scene, f"{row} {frames[c]}", verts, ghosts.TOPOLOGY[2], COLORS[row])
+                if row in errors and np.isfinite(errors[row][c]):
+                    _text(scene, f"error {row} {frames[c]}", f"MPJPE {errors[row][c]:.0f} mm",
+                          (c * cell_w, -0.5 * height, z_base - 0.075 * height),
+                          0.07 * height, color=COLORS[row])
                 if flags[c]:
                     foot = p[_J["ankle_r"]]
                     half = 0.07 * height
