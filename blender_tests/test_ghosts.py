@@ -328,3 +328,25 @@ def test_cache_survives_scrubbing(walker):
     for f in range(100, 140, 3):
         scene.frame_set(f)
     assert key in ghosts._cache and ghosts._cache[key].baked_fraction("deftnet") == 1.0
+
+
+def test_spread_moves_models_sideways_and_keeps_truth(walker):
+    arm, _ = walker
+    scene = bpy.context.scene
+    scene.frame_set(110)
+    show(arm)
+    d0, _ = world_verts("deftnet:8")
+    h0, _ = world_verts("histrep:8")
+    t0, _ = world_verts("ground_truth:8")
+    scene.deftnet.ghosts.spread = 0.5
+    d1, _ = world_verts("deftnet:8")
+    h1, _ = world_verts("histrep:8")
+    t1, _ = world_verts("ground_truth:8")
+    data = ghosts.readout()["data"]
+    left = preview.lateral_axis(data.positions[110 - data.first], skeleton.CANONICAL_JOINTS)
+    np.testing.assert_allclose(d1 - d0, np.broadcast_to(0.5 * data.height * left, d0.shape),
+                               atol=1e-3 * data.height)
+    np.testing.assert_allclose(h1 - h0, np.broadcast_to(-0.5 * data.height * left, d0.shape),
+                               atol=1e-3 * data.height)
+    np.testing.assert_allclose(t1, t0, atol=1e-6 * data.height)
+    assert abs(left[2]) < 1e-12 and np.linalg.norm(left) == pytest.approx(1.0)

@@ -20,7 +20,7 @@ from bpy.app.handlers import persistent
 from ..core import preview
 from ..core.features import canonical_positions, resample, world_to_yup_mm
 from ..core.motion import transform_points
-from ..core.skeleton import CANONICAL_PARENTS
+from ..core.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS
 from . import anim_io, markers
 
 COLLECTION = "DeFT-Net Ghosts"
@@ -28,6 +28,7 @@ TAG = "deftnet_ghost"
 TRUTH = "ground_truth"
 MODELS = ("histrep", "deftnet")                  # keys of models.json, in display order
 ROW_LABELS = {TRUTH: "Truth", "histrep": "HistRep", "deftnet": "DeFT-Net"}
+ROW_SIDE = {TRUTH: 0.0, "histrep": -1.0, "deftnet": 1.0}   # where Spread moves a row (+ = left)
 SIDES = 4
 AUTO_BAKE_FRAMES = 3000                          # Show Ghosts bakes actions up to this long
 TOPOLOGY = preview.stick_topology(CANONICAL_PARENTS, SIDES)
@@ -372,11 +373,14 @@ def update(scene):
         return False
     data = _state["data"]
     radius = settings.thickness * data.height
+    i = data.index(scene.frame_current)
+    left = preview.lateral_axis(data.positions[i], CANONICAL_JOINTS) if i is not None else 0.0
     for row, (offsets, figure) in poses.items():
         verts = None
         if figure is not None:
-            verts = preview.stick_vertices(np.nan_to_num(figure), CANONICAL_PARENTS, radius,
-                                           sides=SIDES)
+            shift = settings.spread * data.height * ROW_SIDE[row] * left
+            verts = preview.stick_vertices(np.nan_to_num(figure) + shift, CANONICAL_PARENTS,
+                                           radius, sides=SIDES)
         for n, k in enumerate(offsets):
             obj = objects.get(_tag(row, k))
             if obj is None:

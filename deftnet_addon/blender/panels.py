@@ -112,6 +112,7 @@ class DEFTNET_PT_ghosts(_DeftNetPanel, bpy.types.Panel):
         col.prop(settings, "spacing")
         col.prop(settings, "fade")
         col.prop(settings, "thickness")
+        col.prop(settings, "spread")
         col.prop(settings, "bake_on_show")
         state = ghosts.readout()
         data = state.get("data")

@@ -58,6 +58,11 @@ class DeftNetGhostSettings(bpy.types.PropertyGroup):
     thickness: bpy.props.FloatProperty(
         name="Thickness", default=0.012, min=0.001, max=0.1, precision=3,
         update=_ghosts_changed, description="Stick radius as a fraction of the figure's height")
+    spread: bpy.props.FloatProperty(
+        name="Spread", default=0.0, min=0.0, soft_max=1.0, subtype='FACTOR',
+        update=_ghosts_changed,
+        description="Move DeFT-Net's ghosts to the figure's left and HistRep's to its right, by "
+                    "this fraction of its height, to see them side by side (0: where predicted)")
     bake_on_show: bpy.props.BoolProperty(
         name="Bake on Show", default=True,
         description="Show Ghosts also bakes the whole action's predictions when it is short "

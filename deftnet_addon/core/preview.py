@@ -84,15 +84,30 @@ def fade_colors(rgb, count, fade=0.6):
     """RGBA (count, 4) for ghosts at increasing offsets: later ones lighter and more transparent.
 
     fade 0 keeps every ghost at ``rgb``; fade 1 takes the last one most of the way to white
-    and to alpha 0.25.
+    and to alpha 0.65.
     """
     rgb = np.clip(np.asarray(rgb, dtype=np.float64)[:3], 0.0, 1.0)
     t = np.linspace(0.0, 1.0, count) if count > 1 else np.zeros(1)
     f = float(np.clip(fade, 0.0, 1.0)) * t[:, None]
     out = np.empty((count, 4))
     out[:, :3] = rgb * (1.0 - 0.7 * f) + 0.7 * f
-    out[:, 3] = 1.0 - 0.75 * f[:, 0]
+    out[:, 3] = 1.0 - 0.35 * f[:, 0]
     return out
+
+
+def lateral_axis(pose, joint_names, up_axis=2):
+    """Unit horizontal vector (3,) pointing to the figure's left in a pose (J, 3): hips and
+    shoulders, left minus right, with the vertical part removed (any up axis)."""
+    idx = {n: i for i, n in enumerate(joint_names)}
+    p = np.asarray(pose, dtype=np.float64)
+    across = p[idx["hip_l"]] - p[idx["hip_r"]] + p[idx["shoulder_l"]] - p[idx["shoulder_r"]]
+    across[up_axis] = 0.0
+    n = np.linalg.norm(across)
+    if n < 1e-12:
+        out = np.zeros(3)
+        out[(up_axis + 1) % 3] = 1.0
+        return out
+    return across / n
 
 
 def ghost_offsets(horizon, spacing):
