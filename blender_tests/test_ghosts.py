@@ -117,13 +117,18 @@ def test_ghosts_follow_the_playhead_and_clear(walker):
     assert np.abs(t_a - t_b).max() > 0.01 * ghosts.readout()["data"].height
     n_objects = len(bpy.data.objects)
     n_meshes = len(bpy.data.meshes)
+    n_curves = len(bpy.data.curves)
     count = len(coll.objects)
-    assert count == 3 * 6
+    assert len(ghosts.ghost_objects(scene)) == 3 * 6
+    labels = ghosts.label_objects(scene)
+    assert {o.data.body for o in labels.values()} == {"DeFT-Net", "HistRep", "Truth"}
+    assert count == 3 * 6 + 3
     assert bpy.ops.deftnet.clear_ghosts() == {'FINISHED'}
     assert ghosts.COLLECTION not in bpy.data.collections
-    assert not [o for o in bpy.data.objects if ghosts.TAG in o]
+    assert not [o for o in bpy.data.objects if ghosts.TAG in o or ghosts.LABEL_TAG in o]
     assert len(bpy.data.objects) == n_objects - count
-    assert len(bpy.data.meshes) == n_meshes - count
+    assert len(bpy.data.meshes) == n_meshes - 18
+    assert len(bpy.data.curves) == n_curves - 3
     assert not [m for m in bpy.data.materials if m.name.startswith("Ghost ")]
     scene.frame_set(130)                               # no ghosts come back
     assert ghosts.COLLECTION not in bpy.data.collections
@@ -142,6 +147,14 @@ def test_settings_rebuild_objects_and_colours_fade(walker):
     objs = ghosts.ghost_objects(scene)
     alphas = [objs[f"deftnet:{k}"].color[3] for k in (8, 16, 24)]
     assert alphas[0] == pytest.approx(1.0) and alphas[0] > alphas[1] > alphas[2]
+    assert set(ghosts.label_objects(scene)) == {"deftnet", "ground_truth"}
+    # the label stands above the furthest ghost's head
+    label = ghosts.label_objects(scene)["deftnet"]
+    head, _ = world_verts("deftnet:24")
+    head = head[skeleton.CANONICAL_JOINTS.index("head")]
+    loc = np.array(label.matrix_world.translation)
+    assert np.linalg.norm(loc[:2] - head[:2]) < 1e-3 * ghosts.readout()["data"].height
+    assert loc[2] > head[2]
 
 
 def test_history_too_short_hides_model_ghosts_only(walker):

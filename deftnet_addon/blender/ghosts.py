@@ -14,6 +14,7 @@ predicted on the fly the first time it is shown. The cache is dropped on undo/re
 load, when the action is edited, and when the armature moves or the action changes.
 """
 import bpy
+import mathutils
 import numpy as np
 from bpy.app.handlers import persistent
 
@@ -25,6 +26,7 @@ from . import anim_io, markers
 
 COLLECTION = "DeFT-Net Ghosts"
 TAG = "deftnet_ghost"
+LABEL_TAG = "deftnet_ghost_label"
 TRUTH = "ground_truth"
 MODELS = ("histrep", "deftnet")                  # keys of models.json, in display order
 ROW_LABELS = {TRUTH: "Truth", "histrep": "HistRep", "deftnet": "DeFT-Net"}
@@ -319,14 +321,34 @@ def _new_ghost(coll, row, offset):
 
 
 def _remove_object(obj):
-    mesh = obj.data
-    mats = [m for m in mesh.materials if m is not None]
+    data = obj.data
+    mats = [m for m in getattr(data, "materials", ()) if m is not None]
     bpy.data.objects.remove(obj)
-    if mesh.users == 0:
-        bpy.data.meshes.remove(mesh)
+    if data is not None and data.users == 0:
+        (bpy.data.meshes if isinstance(data, bpy.types.Mesh) else bpy.data.curves).remove(data)
     for mat in mats:
         if mat.users == 0:
             bpy.data.materials.remove(mat)
+
+
+def label_objects(scene):
+    """``{row: text object}`` of the row labels shown above the furthest ghost."""
+    coll = collection(scene, create=False)
+    if coll is None:
+        return {}
+    return {o[LABEL_TAG]: o for o in coll.objects if LABEL_TAG in o}
+
+
+def _new_label(coll, row):
+    name = f"Ghost label {ROW_LABELS[row]}"
+    curve = bpy.data.curves.new(name, type='FONT')
+    curve.body = ROW_LABELS[row]
+    curve.align_x = 'CENTER'
+    obj = bpy.data.objects.new(name, curve)
+    obj[LABEL_TAG] = row
+    obj.hide_select = True
+    coll.objects.link(obj)
+    return obj
 
 
 def sync_objects(scene):
@@ -342,7 +364,12 @@ def sync_objects(scene):
     for tag, (row, k) in wanted.items():
         if tag not in existing:
             existing[tag] = _new_ghost(coll, row, k)
+    labels = label_objects(scene)
+    for row in set(labels) - set(rows(settings)):
+        _remove_object(labels.pop(row))
     for row in rows(settings):
+        label = labels.get(row) or _new_label(coll, row)
+        label.color = _row_color(settings, row) + (1.0,)
         colors = preview.fade_colors(_row_color(settings, row), len(offsets), settings.fade)
         for k, rgba in zip(offsets, colors):
             obj = existing[_tag(row, k)]
@@ -375,7 +402,9 @@ def update(scene):
     radius = settings.thickness * data.height
     i = data.index(scene.frame_current)
     left = preview.lateral_axis(data.positions[i], CANONICAL_JOINTS) if i is not None else 0.0
+    labels = label_objects(scene)
     for row, (offsets, figure) in poses.items():
+        label = labels.get(row)
         verts = None
         if figure is not None:
             shift = settings.spread * data.height * ROW_SIDE[row] * left
@@ -392,8 +421,32 @@ def update(scene):
             mesh = obj.data
             mesh.vertices.foreach_set("co", verts[n].astype(np.float32).ravel())
             mesh.update()
+        if label is not None:
+            shown = [n for n in range(len(offsets)) if verts is not None
+                     and not np.isnan(figure[n, 0, 0])]
+            _set_hidden(label, not shown)
+            if shown:
+                _place_label(label, verts[shown[-1]][_HEAD], left, data.height)
     _tag_redraw()
     return True
+
+
+_HEAD = CANONICAL_JOINTS.index("head")
+
+
+def _place_label(label, head, left, height):
+    """Stand ``label`` upright above ``head``, reading along the figure's walking direction."""
+    size = 0.09 * height
+    if abs(label.data.size - size) > 1e-6 * height:
+        label.data.size = size
+    up = np.array([0.0, 0.0, 1.0])
+    left = np.asarray(left, dtype=np.float64) * np.ones(3)
+    fwd = np.cross(left, up)
+    fwd = fwd / np.linalg.norm(fwd) if np.linalg.norm(fwd) > 1e-9 else np.array([1.0, 0.0, 0.0])
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2] = fwd, up, np.cross(fwd, up)
+    m[:3, 3] = head + up * 0.18 * height
+    label.matrix_world = mathutils.Matrix(m.tolist())
 
 
 def _tag_redraw():
