@@ -123,4 +123,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except Exception as err:                            # noqa: BLE001 (GhostError, GridError, ...)
+        print(f"benchmark_ghosts: error: {err}", file=sys.stderr)
+        sys.exit(1)
