@@ -60,6 +60,10 @@ def main(argv=None):
     data = ghosts.readout()["data"]
     start = data.first + max(data.need.values())
     frames = list(range(start, min(start + args.frames, data.first + len(data.positions))))
+    if len(frames) < 2:
+        raise SystemExit(f"benchmark_ghosts: error: {args.input} is too short: both models need "
+                         f"{max(data.need.values()) + 1} frames of history, it has "
+                         f"{len(data.positions)}")
     print(f"  action: {len(data.positions)} frames at {data.fps:g} fps; ghosts: "
           f"{len(ghosts.ghost_objects(scene))} objects ({', '.join(ghosts.rows(scene.deftnet.ghosts))}); "
           f"onnxruntime {getattr(predictor, 'ort_version', '?')}, {args.threads} thread(s)")
