@@ -32,7 +32,7 @@ MODELS = ("histrep", "deftnet")                  # keys of models.json, in displ
 ROW_LABELS = {TRUTH: "Truth", "histrep": "HistRep", "deftnet": "DeFT-Net"}
 ROW_SIDE = {TRUTH: 0.0, "histrep": -1.0, "deftnet": 1.0}   # where Spread moves a row (+ = left)
 SIDES = 4
-AUTO_BAKE_FRAMES = 3000                          # Show Ghosts bakes actions up to this long
+AUTO_BAKE_FRAMES = 1000                          # Show Ghosts bakes actions up to this long
 TOPOLOGY = preview.stick_topology(CANONICAL_PARENTS, SIDES)
 
 

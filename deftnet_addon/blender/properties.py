@@ -66,7 +66,7 @@ class DeftNetGhostSettings(bpy.types.PropertyGroup):
     bake_on_show: bpy.props.BoolProperty(
         name="Bake on Show", default=True,
         description="Show Ghosts also bakes the whole action's predictions when it is short "
-                    "(at most 3000 frames), so scrubbing never waits for a prediction")
+                    "(at most 1000 frames), so scrubbing never waits for a prediction")
     color_deftnet: _color("DeFT-Net Colour", ROW_COLORS["deftnet"], "Colour of DeFT-Net's ghosts")
     color_histrep: _color("HistRep Colour", ROW_COLORS["histrep"], "Colour of HistRep's ghosts")
     color_ground_truth: _color("Truth Colour", ROW_COLORS["ground_truth"],
