@@ -1,5 +1,4 @@
 """Action I/O and forward kinematics against Blender's own pose evaluation."""
-import glob
 import os
 
 import bpy

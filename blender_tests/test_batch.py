@@ -206,7 +206,7 @@ def test_bad_values_fail_the_input_with_one_clear_line(empty_scene, tmp_path, ar
     assert code == 1, out
     (entry,) = report["results"]
     assert not entry["ok"] and message in entry["error"], entry["error"]
-    assert f"[1/1] metarig_walk.blend ... FAILED: " in out and message in out
+    assert "[1/1] metarig_walk.blend ... FAILED: " in out and message in out
     assert not os.listdir(tmp_path / "out")
 
 

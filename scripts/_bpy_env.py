@@ -15,6 +15,7 @@ Blender (``bl_ext.<repo>.deftnet``), otherwise ``deftnet_addon`` from this repos
 """
 import importlib
 import os
+import re
 import sys
 import tempfile
 import types
@@ -76,3 +77,72 @@ def repository_package():
 def submodule(package, name):
     """``package.<name>`` imported, e.g. ``submodule(pkg, "blender.pipeline")``."""
     return importlib.import_module(f"{package.__name__}.{name}")
+
+
+class InputError(Exception):
+    """A bad input file or armature: reported in one line, the script goes on or exits 1."""
+
+
+def first_line(err):
+    """The message that matters in an operator error (the last ``XError: ...`` line of a
+    wrapped Python traceback, else the last line that is not traceback noise)."""
+    lines = [ln.strip() for ln in str(err).strip().splitlines() if ln.strip()]
+    for ln in reversed(lines):
+        if re.match(r"^[A-Za-z_.]*(Error|Exception|Warning)\b: ", ln) \
+                and not ln.startswith("Error: Python:"):
+            return ln.removeprefix("Error: ")
+    for ln in reversed(lines):
+        if not ln.startswith(("Traceback", "File ", "Error: Python:", "Location:", "^", "~")):
+            return ln.removeprefix("Error: ")
+    return lines[-1] if lines else type(err).__name__
+
+
+def _ensure_bvh_importer(bpy):
+    if not hasattr(bpy.ops.import_anim, "bvh") or "io_anim_bvh" not in \
+            bpy.context.preferences.addons:
+        import addon_utils
+        addon_utils.enable("io_anim_bvh", default_set=True)
+
+
+def load_input(path):
+    """Open ``path`` as the current file: a .blend, or a .bvh through Blender's own importer
+    (scene frame rate from the file) into an empty file. Returns ``"blend"`` or ``"bvh"``."""
+    bpy = start_bpy()
+    if not os.path.isfile(path):
+        raise InputError(f"file not found: {path}")
+    ext = os.path.splitext(path)[1].lower()
+    if ext == ".blend":
+        try:
+            bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
+        except RuntimeError as err:
+            raise InputError(f"not a readable .blend file ({first_line(err)})") from None
+        return "blend"
+    if ext == ".bvh":
+        bpy.ops.wm.read_homefile(use_empty=True)
+        _ensure_bvh_importer(bpy)
+        try:
+            result = bpy.ops.import_anim.bvh(filepath=os.path.abspath(path),
+                                             update_scene_fps=True, update_scene_duration=True)
+        except Exception as err:          # the importer raises whatever the parser hits
+            print(flush=True)             # it left its "parsing ..." line open
+            raise InputError(f"not a readable .bvh file ({first_line(err)})") from None
+        if result != {'FINISHED'}:
+            raise InputError("not a readable .bvh file (the importer cancelled)")
+        return "bvh"
+    raise InputError(f"unsupported file type {ext or '(none)'}; use .blend or .bvh")
+
+
+def animated_armatures(name=""):
+    """Armatures of the current file that have an action (only ``name`` when given)."""
+    bpy = start_bpy()
+    objs = [o for o in bpy.data.objects if o.type == 'ARMATURE']
+    if name:
+        objs = [o for o in objs if o.name == name]
+        if not objs:
+            raise InputError(f"no armature named {name!r}")
+    if not objs:
+        raise InputError("no armature in the file")
+    animated = [o for o in objs if o.animation_data and o.animation_data.action]
+    if not animated:
+        raise InputError("no animated armature (no action assigned)")
+    return animated

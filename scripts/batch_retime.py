@@ -33,7 +33,6 @@ Exit status: 0 when every input succeeded, 1 when any failed (the others are sti
 import argparse
 import json
 import os
-import re
 import sys
 import traceback
 
@@ -43,8 +42,7 @@ import _bpy_env  # noqa: E402
 INPUT_EXTENSIONS = (".blend", ".bvh")
 
 
-class InputError(Exception):
-    """A bad input: reported on its own line and in the JSON; the batch goes on."""
+InputError = _bpy_env.InputError
 
 
 def _frames_list(text):
@@ -123,48 +121,6 @@ class Batch:
         self.user_errors = (InputError, self.anim_io.AnimIOError, self.contacts_core.ContactError,
                             self.retime_core.RetimeError, self.skeleton.MappingError)
 
-    # ---- loading ------------------------------------------------------------------
-    def load(self, path):
-        """Open ``path`` as the current file; returns its kind."""
-        bpy = self.bpy
-        if not os.path.exists(path):
-            raise InputError("file not found")
-        ext = os.path.splitext(path)[1].lower()
-        if ext == ".blend":
-            try:
-                bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
-            except RuntimeError as err:
-                raise InputError(f"not a readable .blend file ({_first_line(err)})") from None
-            return "blend"
-        if ext == ".bvh":
-            bpy.ops.wm.read_homefile(use_empty=True)
-            _ensure_bvh_importer()
-            try:
-                result = bpy.ops.import_anim.bvh(filepath=os.path.abspath(path),
-                                                 update_scene_fps=True,
-                                                 update_scene_duration=True)
-            except Exception as err:          # the importer raises whatever the parser hits
-                print(flush=True)                 # it left its "parsing ..." line open
-                raise InputError(f"not a readable .bvh file ({_first_line(err)})") from None
-            if result != {'FINISHED'}:
-                raise InputError("not a readable .bvh file (the importer cancelled)")
-            return "bvh"
-        raise InputError(f"unsupported file type {ext or '(none)'}; use .blend or .bvh")
-
-    def armatures(self):
-        """Animated armatures of the current file (``--armature`` picks one)."""
-        objs = [o for o in self.bpy.data.objects if o.type == 'ARMATURE']
-        if self.args.armature:
-            objs = [o for o in objs if o.name == self.args.armature]
-            if not objs:
-                raise InputError(f"no armature named {self.args.armature!r}")
-        if not objs:
-            raise InputError("no armature in the file")
-        animated = [o for o in objs if o.animation_data and o.animation_data.action]
-        if not animated:
-            raise InputError("no animated armature (no action assigned)")
-        return animated
-
     # ---- one armature ---------------------------------------------------------------
     def contacts_for(self, obj, action):
         args = self.args
@@ -184,23 +140,16 @@ class Batch:
                      fps=self.anim_io.scene_fps(self.bpy.context.scene))
         contacts, _how = self.contacts_for(obj, action)
         entry["contacts"] = contacts
-        first, last = self.anim_io.action_frame_range(action)
-        self.contacts_core.validate_contacts(contacts, first, last)
         if args.bpm is not None:
             mode, kw = "BPM", dict(bpm=args.bpm, beats_per_cycle=args.beats_per_cycle)
         elif args.period is not None:
             mode, kw = "FRAMES", dict(period=args.period)
         else:
             mode, kw = "MEDIAN", {}
-        with _contact_markers(self.markers, action, contacts):
-            new_action, slot, result = self.pipeline.retime(
-                obj, action, mode, in_place=args.in_place, loop=args.loop, **kw)
+        new_action, slot, result = self.pipeline.retime(
+            obj, action, mode, in_place=args.in_place, loop=args.loop, contacts=contacts, **kw)
         action.use_fake_user = True            # keep the source in the saved file
-        self.anim_io.assign_action(obj, new_action, slot)
-        scene = self.bpy.context.scene
-        # a seamless loop's last frame repeats its first: play up to the frame before it
-        scene.frame_start = int(result.contacts[0])
-        scene.frame_end = int(result.contacts[-1]) - (1 if args.loop else 0)
+        self.pipeline.show_result(obj, self.bpy.context.scene, new_action, slot, result, args.loop)
         entry.update(action=new_action.name, cycle_lengths=[float(x) for x in result.cycle_lengths],
                      period=float(result.period),
                      frames=[int(result.motion.frames[0]), int(result.motion.frames[-1])])
@@ -208,9 +157,9 @@ class Batch:
 
     def run_input(self, path):
         """Entries for one input file (raises InputError before any armature is found)."""
-        self.load(path)
+        _bpy_env.load_input(path)
         entries, summary = [], []
-        for obj in self.armatures():
+        for obj in _bpy_env.animated_armatures(self.args.armature):
             entry = _entry(path)
             try:
                 cycles, period = self.retime_armature(obj, entry)
@@ -228,53 +177,6 @@ class Batch:
                 if e["ok"]:
                     e["output"] = out
         return entries, summary
-
-
-def _first_line(err):
-    """The message that matters in an operator error (the last ``XError: ...`` line of a
-    wrapped Python traceback, else the last line that is not traceback noise)."""
-    lines = [ln.strip() for ln in str(err).strip().splitlines() if ln.strip()]
-    for ln in reversed(lines):
-        if re.match(r"^[A-Za-z_.]*(Error|Exception|Warning)\b: ", ln) \
-                and not ln.startswith("Error: Python:"):
-            return ln.removeprefix("Error: ")
-    for ln in reversed(lines):
-        if not ln.startswith(("Traceback", "File ", "Error: Python:", "Location:", "^", "~")):
-            return ln.removeprefix("Error: ")
-    return lines[-1] if lines else type(err).__name__
-
-
-def _ensure_bvh_importer():
-    import bpy
-    if not hasattr(bpy.ops.import_anim, "bvh") or "io_anim_bvh" not in \
-            bpy.context.preferences.addons:
-        import addon_utils
-        addon_utils.enable("io_anim_bvh", default_set=True)
-
-
-class _contact_markers:
-    """Temporarily give ``action`` the contact markers ``frames`` (what ``pipeline.retime``
-    reads), then restore its pose markers exactly as they were."""
-
-    def __init__(self, markers, action, frames):
-        self.markers, self.action, self.frames = markers, action, frames
-
-    def __enter__(self):
-        self.saved = [(m.name, m.frame, m.select) for m in self.action.pose_markers]
-        current = list(self.markers.get_contacts(self.action))
-        self.changed = current != sorted(int(f) for f in self.frames)
-        if self.changed:
-            self.markers.set_contacts(self.action, self.frames)
-
-    def __exit__(self, *exc):
-        if self.changed:
-            pm = self.action.pose_markers
-            for m in list(pm):
-                pm.remove(m)
-            for name, frame, select in self.saved:
-                m = pm.new(name)
-                m.frame, m.select = frame, select
-        return False
 
 
 def _entry(path):

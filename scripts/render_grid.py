@@ -26,13 +26,8 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _bpy_env  # noqa: E402
-from batch_retime import _ensure_bvh_importer, _first_line  # noqa: E402
 
 ROWS = ("original", "retimed", "ground_truth", "histrep", "deftnet")
-
-
-class GridInputError(Exception):
-    """A bad input file or armature."""
 
 
 def parse_args(argv):
@@ -53,57 +48,19 @@ def parse_args(argv):
     return args
 
 
-def load(bpy, path):
-    """Open ``path`` (.blend or .bvh) as the current file."""
-    if not os.path.isfile(path):
-        raise GridInputError(f"input not found: {path}")
-    ext = os.path.splitext(path)[1].lower()
-    if ext == ".blend":
-        try:
-            bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
-        except RuntimeError as err:
-            raise GridInputError(f"not a readable .blend file ({_first_line(err)})") from None
-    elif ext == ".bvh":
-        bpy.ops.wm.read_homefile(use_empty=True)
-        _ensure_bvh_importer()
-        try:
-            result = bpy.ops.import_anim.bvh(filepath=os.path.abspath(path),
-                                             update_scene_fps=True, update_scene_duration=True)
-        except Exception as err:                      # noqa: BLE001 (the parser raises anything)
-            raise GridInputError(f"not a readable .bvh file ({_first_line(err)})") from None
-        if result != {'FINISHED'}:
-            raise GridInputError("not a readable .bvh file (the importer cancelled)")
-    else:
-        raise GridInputError(f"unsupported file type {ext or '(none)'}; use .blend or .bvh")
-
-
-def armature(bpy, name):
-    objs = [o for o in bpy.data.objects if o.type == 'ARMATURE']
-    if name:
-        objs = [o for o in objs if o.name == name]
-        if not objs:
-            raise GridInputError(f"no armature named {name!r}")
-    if not objs:
-        raise GridInputError("no armature in the file")
-    animated = [o for o in objs if o.animation_data and o.animation_data.action]
-    if not animated:
-        raise GridInputError("no animated armature (no action assigned)")
-    return animated[0]
-
-
 def main(argv=None):
     args = parse_args(_bpy_env.script_args() if argv is None else argv)
-    bpy = _bpy_env.start_bpy()
+    _bpy_env.start_bpy()
     pkg, where = _bpy_env.deftnet()
     render = _bpy_env.submodule(pkg, "blender.render")
-    errors = (GridInputError, render.GridError, _bpy_env.submodule(pkg, "core.skeleton").MappingError,
+    errors = (_bpy_env.InputError, render.GridError, _bpy_env.submodule(pkg, "core.skeleton").MappingError,
               _bpy_env.submodule(pkg, "blender.anim_io").AnimIOError,
               _bpy_env.submodule(pkg, "blender.ghosts").GhostError)
     print(f"render_grid: using {where}", flush=True)
     try:
         render.check_output(os.path.abspath(args.output))
-        load(bpy, args.input)
-        obj = armature(bpy, args.armature)
+        _bpy_env.load_input(args.input)
+        obj = _bpy_env.animated_armatures(args.armature)[0]
         t = time.perf_counter()
         result = render.render_grid(obj, obj.animation_data.action, args.output, rows=args.rows,
                                     frames=args.frames, start=args.start)

@@ -154,11 +154,7 @@ class DEFTNET_OT_retime(_ArmatureActionOperator, bpy.types.Operator):
                 progress=wm.progress_update)
         finally:
             wm.progress_end()
-        anim_io.assign_action(obj, new_action, slot)
-        scene = context.scene
-        # a seamless loop's last frame repeats its first: play up to the frame before it
-        scene.frame_start = int(result.contacts[0])
-        scene.frame_end = int(result.contacts[-1]) - (1 if self.loop else 0)
+        pipeline.show_result(obj, context.scene, new_action, slot, result, self.loop)
         self.report({'INFO'}, f"{new_action.name}: {len(result.contacts) - 1} cycles of "
                               f"{result.period:.3g} frames")
         return {'FINISHED'}

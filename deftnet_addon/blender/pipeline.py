@@ -66,14 +66,15 @@ def root_index(motion):
 
 
 def retime(obj, action, period_mode="MEDIAN", period=None, bpm=None, beats_per_cycle=2.0,
-           in_place=False, loop=False, name=None, progress=None):
+           in_place=False, loop=False, name=None, progress=None, contacts=None):
     """Write a new periodic action from ``action``'s contacts; the source stays untouched.
 
+    contacts: source frames to use instead of the action's contact markers;
     progress: optional callable taking a fraction 0..1.
     Returns ``(new_action, slot, result)`` with ``result`` a :class:`core.retime.RetimeResult`.
     """
     report = progress or (lambda fraction: None)
-    contacts = markers.get_contacts(action)
+    contacts = markers.get_contacts(action) if contacts is None else np.asarray(contacts)
     first, last = anim_io.action_frame_range(action)
     core_contacts.validate_contacts(contacts, first, last)
     motion, animated = anim_io.read_motion(obj, action)
@@ -92,3 +93,11 @@ def retime(obj, action, period_mode="MEDIAN", period=None, bpm=None, beats_per_c
     new_action["deftnet_period"] = float(p)
     report(1.0)
     return new_action, slot, result
+
+
+def show_result(obj, scene, new_action, slot, result, loop):
+    """Assign the periodic action to ``obj`` and fit the scene's range to its cycles."""
+    anim_io.assign_action(obj, new_action, slot)
+    scene.frame_start = int(result.contacts[0])
+    # a seamless loop's last frame repeats its first: play up to the frame before it
+    scene.frame_end = int(result.contacts[-1]) - (1 if loop else 0)
