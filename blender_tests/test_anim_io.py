@@ -132,7 +132,7 @@ def test_missing_armature_and_action_messages(empty_scene):
     with pytest.raises(anim_io.AnimIOError, match="armature"):
         anim_io.read_motion(mesh)
     obj = _build_chain()
-    with pytest.raises(anim_io.AnimIOError, match="no action"):
+    with pytest.raises(anim_io.AnimIOError, match="no active action"):
         anim_io.read_motion(obj)
 
 

@@ -110,17 +110,26 @@ def _ordered_bones(armature):
     return order
 
 
+def armature_action(obj):
+    """``(obj, action)`` for an armature with an active action; AnimIOError otherwise."""
+    if obj is None or obj.type != 'ARMATURE':
+        raise AnimIOError("Select an armature first")
+    action = obj.animation_data.action if obj.animation_data else None
+    if action is None:
+        raise AnimIOError(f"armature {obj.name!r} has no active action")
+    return obj, action
+
+
 def read_motion(obj, action=None, frame_range=None):
     """Sample ``action`` (default: the active one) on ``obj`` into a Motion at every frame.
 
     Returns ``(motion, animated)`` where ``animated`` maps bone name to the set of channel
     properties the action keys, so a new action can key exactly the same channels.
     """
-    if obj is None or obj.type != 'ARMATURE':
-        raise AnimIOError("select an armature")
-    action = action or (obj.animation_data.action if obj.animation_data else None)
     if action is None:
-        raise AnimIOError(f"armature {obj.name!r} has no action")
+        obj, action = armature_action(obj)
+    elif obj is None or obj.type != 'ARMATURE':
+        raise AnimIOError("Select an armature first")
     curves = action_fcurves(action, obj)
     if not curves:
         raise AnimIOError(f"action {action.name!r} has no keys for {obj.name!r}")

@@ -206,14 +206,8 @@ def action_data(obj, action, predictor):
 
 
 def target(scene):
-    """``(armature, action)`` the ghosts of ``scene`` follow; raises GhostError."""
-    obj = scene.deftnet.ghosts.armature
-    if obj is None or obj.type != 'ARMATURE':
-        raise GhostError("select an armature first")
-    action = obj.animation_data.action if obj.animation_data else None
-    if action is None:
-        raise GhostError(f"armature {obj.name!r} has no active action")
-    return obj, action
+    """``(armature, action)`` the ghosts of ``scene`` follow; raises AnimIOError."""
+    return anim_io.armature_action(scene.deftnet.ghosts.armature)
 
 
 def rows(settings):
@@ -492,12 +486,7 @@ def bake(scene, obj=None, progress=None):
     """Predict the whole action of ``obj`` (default: the ghosts' armature) for every enabled
     model into the cache; returns the number of predictions made."""
     settings = scene.deftnet.ghosts
-    if obj is None:
-        obj, action = target(scene)
-    else:
-        action = obj.animation_data.action if obj.animation_data else None
-        if action is None:
-            raise GhostError(f"armature {obj.name!r} has no active action")
+    obj, action = target(scene) if obj is None else anim_io.armature_action(obj)
     predictor = get_predictor(_threads())
     data = action_data(obj, action, predictor)
     models = [m for m in MODELS if getattr(settings, f"show_{m}") and m in data.baked]

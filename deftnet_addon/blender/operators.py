@@ -12,17 +12,6 @@ USER_ERRORS = (AnimIOError, ContactError, RetimeError, MappingError, ghosts.Ghos
                render.GridError)
 
 
-def active_armature_action(context):
-    """``(armature, action)`` of the active object; raises AnimIOError with a clear message."""
-    obj = context.active_object
-    if obj is None or obj.type != 'ARMATURE':
-        raise AnimIOError("Select an armature first")
-    action = obj.animation_data.action if obj.animation_data else None
-    if action is None:
-        raise AnimIOError(f"armature {obj.name!r} has no active action")
-    return obj, action
-
-
 class _ArmatureActionOperator:
     """Shared poll and error reporting: subclasses implement ``run(context, obj, action)``."""
 
@@ -36,7 +25,7 @@ class _ArmatureActionOperator:
 
     def execute(self, context):
         try:
-            obj, action = active_armature_action(context)
+            obj, action = anim_io.armature_action(context.active_object)
             return self.run(context, obj, action)
         except USER_ERRORS as err:
             self.report({'ERROR'}, str(err))

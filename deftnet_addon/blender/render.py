@@ -288,10 +288,8 @@ def render_grid(obj, action, path, rows="ground_truth,histrep,deftnet", frames=N
     if not path.lower().endswith(".png"):
         path += ".png"
     check_output(path)
-    if obj is None or obj.type != 'ARMATURE':
-        raise GridError("select an armature")
     if action is None:
-        raise GridError(f"armature {obj.name!r} has no action")
+        obj, action = anim_io.armature_action(obj)
     frames, start, cells, fps, errors = build_rows(obj, action, rows, parse_frames(frames), start)
     report(0.3)
     allposes = np.concatenate([p for p, _ in cells.values()])
