@@ -11,9 +11,10 @@ Every script in ``scripts/`` runs two ways:
 :func:`deftnet` returns the package: the *installed* extension when one is enabled in this
 Blender (``bl_ext.<repo>.deftnet``), otherwise ``deftnet_addon`` from this repository
 (neither registered nor its ``__init__`` run: the headless scripts only call the functions of
-``core`` and ``blender.{anim_io,markers,pipeline}``).
+``core`` and ``blender.*``), with the bundled onnxruntime wheel made importable.
 """
 import importlib
+import importlib.util
 import os
 import re
 import sys
@@ -58,7 +59,36 @@ def deftnet(prefer_installed=True):
     if name is not None:
         package = importlib.import_module(name)
         return package, f"installed extension {name}"
+    use_bundled_onnxruntime()
     return repository_package(), f"repository package {os.path.join(ROOT, 'deftnet_addon')}"
+
+
+def this_platform():
+    """This machine as a Blender extension platform name (``linux-x64``, ...)."""
+    import platform
+    arch = "arm64" if platform.machine().lower() in {"arm64", "aarch64"} else "x64"
+    system = {"win32": "windows", "darwin": "macos"}.get(sys.platform, "linux")
+    return f"{system}-{arch}"
+
+
+def use_bundled_onnxruntime():
+    """Make the onnxruntime wheel the extension bundles importable, as Blender does when it
+    installs the extension, unless this Python already has onnxruntime: the wheel is
+    unpacked once into ``.cache/`` of the repository (downloaded first when missing)."""
+    if importlib.util.find_spec("onnxruntime") is not None:
+        return
+    import zipfile
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import build_extension
+    abi = f"cp{sys.version_info.major}{sys.version_info.minor}"
+    target = os.path.join(ROOT, ".cache", f"onnxruntime-{build_extension.ORT_VERSION}-{abi}")
+    if not os.path.isdir(os.path.join(target, "onnxruntime")):
+        wheels = [w for w in build_extension.fetch_wheels([this_platform()],
+                                                          os.path.join(ROOT, "wheels"))
+                  if f"-{abi}-" in os.path.basename(w)]
+        with zipfile.ZipFile(wheels[0]) as wheel:
+            wheel.extractall(target)
+    sys.path.insert(0, target)
 
 
 def repository_package():
