@@ -43,7 +43,7 @@ def main(argv=None):
     ap.add_argument("--model-dir", default=None)
     ap.add_argument("--bvh", default=DEFAULT_BVH)
     ap.add_argument("--repeats", type=int, default=200)
-    ap.add_argument("--batch", type=int, default=256)
+    ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     motion = read_bvh(args.bvh)

@@ -198,7 +198,7 @@ class Predictor:
         return Prediction(world[0] if single else world, times, self.fps, info)
 
     def predict_action(self, positions, fps, model="deftnet", at=None, period=None,
-                       contacts=None, frames=None, up_axis=2, unit_to_mm=1000.0, batch=256):
+                       contacts=None, frames=None, up_axis=2, unit_to_mm=1000.0, batch=32):
         """Predictions at many frames of one action, batched (for baking ghosts).
 
         positions (F, 19, 3) world at ``fps``; at: source frame indices to predict from

@@ -1,8 +1,18 @@
-"""ONNX export of a trained model (future frames only) with a parity check vs PyTorch."""
+"""ONNX export of a trained model (future frames only) with a parity check vs PyTorch.
+
+Re-export a checkpoint:
+  python scripts/training/export_onnx.py --checkpoint DIR/histrep.pt --model histrep
+        --data ../shared/data/mocap --out deftnet_addon/models/histrep.onnx
+"""
+import argparse
+import os
+import sys
+
 import numpy as np
 import torch
 
-from models import FutureHead
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from models import AttModel, FutureHead  # noqa: E402
 
 
 def export(model, out_features, path, example, opset=17):
@@ -32,3 +42,33 @@ def parity(head, path, inputs, tol=1e-3, batch=64):
     if not worst < tol:
         raise AssertionError(f"ONNX parity failed: max abs diff {worst:.3g} mm >= {tol} mm")
     return worst
+
+
+def main(argv=None):
+    import datasets
+    from deftnet_addon.core.config import load_config
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--model", choices=("histrep", "deftnet"), required=True)
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args(argv)
+    cfg = load_config()
+    state = torch.load(args.checkpoint, weights_only=False)
+    hp = state["hp"]
+    model = AttModel(state["d_in"], d_model=hp["d_model"], num_stage=hp["num_stage"],
+                     kernel_size=cfg["kernel_size"], dct_n=cfg["dct_n"],
+                     input_n=cfg["input_frames"], output_n=cfg["output_frames"])
+    model.load_state_dict(state["state_dict"])
+    model.eval()
+    mcfg = cfg["models"][args.model]
+    clips = datasets.load_clips(args.data, cfg["split"], "validation",
+                                retimed=bool(mcfg.get("dual_window")))
+    val = datasets.build_windows(clips, cfg, mcfg, stride=5)
+    head = export(model, 3 * len(cfg["joints"]), args.out, val["inputs"])
+    print(f"exported {args.out}; parity max abs diff "
+          f"{parity(head, args.out, val['inputs'][:512]):.2e} mm")
+
+
+if __name__ == "__main__":
+    main()

@@ -29,7 +29,7 @@ from models import AttModel, count_parameters         # noqa: E402
 
 from deftnet_addon.core.config import load_config     # noqa: E402
 
-REDUCED = {"d_model": 128, "num_stage": 4, "epochs": 30, "stride": 2, "batch": 32}
+REDUCED = {"d_model": 64, "num_stage": 4, "epochs": 30, "stride": 1, "batch": 32}
 PAPER = {"d_model": 256, "num_stage": 12, "epochs": 50, "stride": 1, "batch": 32}
 GAMMA_END = {"histrep": 0.1, "deftnet": 0.2}          # lr_final / lr_0 (method.md B.10, C.6)
 
