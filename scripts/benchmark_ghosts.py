@@ -46,10 +46,9 @@ def main(argv=None):
     for module in own:
         module.register()
     render = _bpy_env.submodule(pkg, "blender.render")
-    from render_grid import armature, load
     print(f"benchmark_ghosts: using {where}; input {args.input}")
-    load(bpy, args.input)
-    obj = armature(bpy, "")
+    _bpy_env.load_input(args.input)
+    obj = _bpy_env.animated_armatures()[0]
     scene = bpy.context.scene
     if args.model_dir:
         predict = _bpy_env.submodule(pkg, "core.predict")
