@@ -249,3 +249,41 @@ def test_anchor_csv_reader(tmp_path):
     table = anchors.read_anchors(str(path))
     assert table["walking1_s5.txt"] == (72, [0, 101, 173])
     assert table[anchors.anchor_key("S5", "walkingtogether", 2)] == (81, [0, 90, 171])
+
+
+def test_evaluate_script_h36m_protocol_on_written_files(tmp_path):
+    """scripts/evaluate.py end to end on exp-map files we write: 256-window protocol, JSON."""
+    import importlib.util
+    import sys
+    sk_path = os.path.join(os.path.dirname(MOCAP), "h36m_skeleton.json")
+    if not os.path.isfile(sk_path):
+        pytest.skip("h36m_skeleton.json not found")
+    for sub in (1, 2):
+        rng = np.random.default_rng(sub)
+        t = np.arange(1400) / 50.0
+        rows = np.zeros((1400, 99))
+        rows[:, 3:] = 0.3 * np.sin(2 * np.pi * t[:, None] / 1.1 + rng.uniform(0, 6, 96))
+        (tmp_path / "S5").mkdir(exist_ok=True)
+        np.savetxt(tmp_path / "S5" / f"walking_{sub}.txt", rows, delimiter=",", fmt="%.6f")
+    frames = ",".join(str(55 * k) for k in range(25))
+    (tmp_path / "anchors.csv").write_text(
+        "File,Period,mp4,mp4,Start\n"
+        f"walking1_s5.txt,55,a,b,{frames}\nwalking2_s5.txt,55,a,b,{frames}\n")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("deftnet_evaluate",
+                                                  os.path.join(root, "scripts", "evaluate.py"))
+    module = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, os.path.join(root, "scripts"))
+    spec.loader.exec_module(module)
+    report = tmp_path / "r.json"
+    module.main(["--data", str(tmp_path), "--format", "h36m", "--skeleton", sk_path,
+                 "--anchors", str(tmp_path / "anchors.csv"), "--both", "--report", str(report),
+                 "--threads", "1"])
+    out = json.loads(report.read_text())
+    for variant in ("original", "retimed"):
+        r = out[variant]
+        assert r["frames"] == list(range(1, 26)) and r["fps"] == 25.0
+        assert 200 <= r["windows"] <= 256                   # 128 + 128 minus dropped starts
+        assert set(r["mpjpe_mm"]) == {"zero_velocity", "constant_velocity", "histrep", "deftnet"}
+        assert all(len(v) == 25 for v in r["mpjpe_mm"].values())
+    assert out["original"]["clips"][0]["period"] == 27.5    # 55 raw 50 Hz frames
