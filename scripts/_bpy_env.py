@@ -19,7 +19,6 @@ import os
 import re
 import sys
 import tempfile
-import types
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXTENSION_ID = "deftnet"
@@ -94,13 +93,9 @@ def use_bundled_onnxruntime():
 def repository_package():
     """``deftnet_addon`` from this repository, *without* running its ``__init__`` (which
     imports the UI modules): only the submodules a script asks for are imported."""
-    if ROOT not in sys.path:
-        sys.path.insert(0, ROOT)
-    if "deftnet_addon" not in sys.modules:
-        package = types.ModuleType("deftnet_addon")
-        package.__path__ = [os.path.join(ROOT, "deftnet_addon")]
-        package.__file__ = os.path.join(ROOT, "deftnet_addon", "__init__.py")
-        sys.modules["deftnet_addon"] = package
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import _core_import
+    _core_import.ensure_core()
     return sys.modules["deftnet_addon"]
 
 

@@ -18,6 +18,7 @@ def ensure_core():
     if "deftnet_addon" not in sys.modules:
         pkg = types.ModuleType("deftnet_addon")
         pkg.__path__ = [os.path.join(ROOT, "deftnet_addon")]
+        pkg.__file__ = os.path.join(ROOT, "deftnet_addon", "__init__.py")
         sys.modules["deftnet_addon"] = pkg
 
 

@@ -165,7 +165,7 @@ class ActionData:
             at = todo[start:start + chunk]
             at_used, out = predictor.predict_action(
                 self.positions, self.fps, model, at=at, period=self.period, frames=self.frames,
-                up_axis=2, unit_to_mm=self.unit_to_mm, batch=chunk)
+                up_axis=2, unit_to_mm=self.unit_to_mm)
             self.baked[model][at_used] = out.positions
             if progress is not None:
                 progress(min(len(todo), start + chunk) / max(len(todo), 1))
