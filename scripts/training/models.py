@@ -4,18 +4,16 @@ Written from the description in shared/design/method.md; the joint count is a pa
 (``in_features`` = 3 x joints, doubled for DeFT's dual window). Inputs are (B, N, D) in mm.
 """
 import math
+import os
+import sys
 
 import numpy as np
 import torch
 from torch import nn
 
-
-def _dct(length):
-    k = np.arange(length)[:, None]
-    i = np.arange(length)[None, :]
-    c = np.cos(np.pi * (i + 0.5) * k / length) * np.sqrt(2.0 / length)
-    c[0] = np.sqrt(1.0 / length)
-    return c
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import _core_import  # noqa: E402,F401  (stubs the add-on package)
+from deftnet_addon.core.dct import dct_matrix  # noqa: E402
 
 
 class GraphConv(nn.Module):
@@ -87,7 +85,7 @@ class AttModel(nn.Module):
                                  nn.Conv1d(d_model, d_model, 5, bias=False), nn.ReLU())
         self.convQ, self.convK = encoder(), encoder()
         self.gcn = GCN(2 * dct_n, d_model, num_stage, in_features, p_dropout)
-        c = torch.tensor(_dct(self.L), dtype=torch.float32)
+        c = torch.tensor(dct_matrix(self.L), dtype=torch.float32)
         self.register_buffer("dct", c[:dct_n].clone())                 # (K, L)
         self.register_buffer("idct", c.t()[:, :dct_n].clone())         # (L, K)
         vn = input_n - kernel_size - output_n + 1
