@@ -6,7 +6,9 @@
 HistRep trains on the original motion, DeFT-Net on motion re-timed on detected contacts
 (the paper's configurations (a) and (c)). Defaults are the reduced CPU schedule of the model
 card; ``--paper`` restores method.md's configuration (d=256, 12 stages, 50 epochs, every
-window). Writes DIR/<model>.pt, DIR/<model>.onnx, DIR/<model>_log.jsonl and DIR/models.json.
+window). ``--init CKPT --start-epoch E`` continues a stopped run from its checkpoint
+(fresh Adam state; the loaded weights' validation is the bar a new checkpoint must beat).
+Writes DIR/<model>.pt, DIR/<model>.onnx, DIR/<model>_log.jsonl and DIR/models.json.
 """
 import argparse
 import copy
@@ -52,6 +54,10 @@ def parse(argv=None):
     ap.add_argument("--val-stride", type=int, default=5)
     ap.add_argument("--variant", choices=("original", "retimed"), default=None,
                     help="training motion (default: original for histrep, retimed for deftnet)")
+    ap.add_argument("--init", default=None,
+                    help="checkpoint (.pt) whose weights to load before training (continue a run)")
+    ap.add_argument("--start-epoch", type=int, default=1,
+                    help="first epoch of the schedule to run (with --init: continue a stopped run)")
     return ap.parse_args(argv)
 
 
@@ -107,6 +113,8 @@ def main(argv=None):
     model = AttModel(d_in, d_model=hp["d_model"], num_stage=hp["num_stage"],
                      kernel_size=cfg["kernel_size"], dct_n=cfg["dct_n"],
                      input_n=cfg["input_frames"], output_n=cfg["output_frames"])
+    if args.init:
+        model.load_state_dict(torch.load(args.init, weights_only=False)["state_dict"])
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     gamma = GAMMA_END[args.model] ** (1.0 / hp["epochs"])
     n_params = count_parameters(model)
@@ -116,10 +124,16 @@ def main(argv=None):
     log = open(log_path, "w", encoding="utf-8")
     ckpt = os.path.join(args.out, f"{args.model}.pt")
     best, best_epoch, steps, t_train = float("inf"), -1, 0, time.time()
+    if args.init:                                     # the loaded weights are the bar to beat
+        best, best_epoch = evaluate(model, val, cfg, joints), args.start_epoch - 1
+        torch.save({"state_dict": model.state_dict(), "hp": hp, "d_in": d_in}, ckpt)
+        log.write(json.dumps({"epoch": best_epoch, "init": args.init, "val_mpjpe_mm": best}) + "\n")
+        print(f"  init {args.init}: val {best:.2f} mm", flush=True)
     rng = np.random.default_rng(args.seed)
     xs, ys = torch.from_numpy(train["inputs"]), torch.from_numpy(train["targets"])
     stop = False
-    for epoch in range(1, hp["epochs"] + 1):
+    epoch = args.start_epoch - 1
+    for epoch in range(args.start_epoch, hp["epochs"] + 1):
         for group in opt.param_groups:               # decay before every epoch, 1 included
             group["lr"] = args.lr * gamma ** epoch
         sel = np.arange(int(rng.integers(hp["stride"])), len(xs), hp["stride"])
@@ -173,6 +187,7 @@ def main(argv=None):
                "val_windows": int(len(val["inputs"])), "train_clips": len(train_clips),
                "val_clips": len(val_clips), "train_seconds": round(train_s, 1),
                "threads": args.threads, "onnx_parity_max_abs_mm": diff,
+               "init": args.init, "start_epoch": args.start_epoch,
                "torch": torch.__version__}
     out_cfg_path = os.path.join(args.out, "models.json")
     out_cfg = load_config(args.out) if os.path.exists(out_cfg_path) else copy.deepcopy(cfg)
