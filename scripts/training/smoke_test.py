@@ -28,6 +28,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--data", default=os.path.join(os.path.dirname(ROOT), "shared", "data", "mocap"))
     args = ap.parse_args()
+    if not os.path.isdir(args.data):
+        # the same rule as the Blender suite's real-mocap tests: no shared data, no run
+        print(f"SKIP: shared mocap folder not found at {args.data} (pass --data DIR)")
+        return 0
     for rel in (TRAIN, VAL):
         if not os.path.isfile(os.path.join(args.data, rel)):
             print(f"FAIL: missing data file {os.path.join(args.data, rel)}")
