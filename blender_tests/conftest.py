@@ -43,3 +43,19 @@ def empty_scene():
     """A fresh empty file (keeps the installed extension enabled)."""
     bpy.ops.wm.read_homefile(use_empty=True)
     return bpy.context.scene
+
+
+_exit_status = {"code": 0}
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _exit_status["code"] = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    """Leave without Blender's interpreter teardown: the bpy 4.2 wheel segfaults at exit once
+    any Python operator has been registered (even a trivial one, with no add-on involved), which
+    would turn a green run into exit 139. The report is already printed; keep pytest's status."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_exit_status["code"])
