@@ -64,14 +64,6 @@ class Motion:
                        frame_start=self.frame_start if frame_start is None else frame_start)
 
 
-def rest_pose(motion):
-    """Motion channels of the rest pose for ``frames`` frames: identity everywhere."""
-    f, b = motion.num_frames, len(motion.bone_names)
-    rot = np.zeros((f, b, 4))
-    rot[..., 0] = 1.0
-    return rot, np.zeros((f, b, 3)), np.ones((f, b, 3))
-
-
 def _pose_transforms(motion, frames=None):
     """Armature-space pose rotations*scales (B, F, 3, 3) and heads (B, F, 3), bone-major so
     every bone's slice is contiguous in the FK chain."""
@@ -95,17 +87,6 @@ def _pose_transforms(motion, frames=None):
             rot[i] = rot[p] @ local_rot
             head[i] = (rot[p] @ local_head[..., None])[..., 0] + head[p]
     return rot, head
-
-
-def pose_matrices(motion, frames=None):
-    """Armature-space pose matrices (F, B, 4, 4) of every bone (Blender ``PoseBone.matrix``)."""
-    rot, head = _pose_transforms(motion, frames)
-    b, f = rot.shape[:2]
-    out = np.zeros((f, b, 4, 4))
-    out[..., :3, :3] = np.swapaxes(rot, 0, 1)
-    out[..., :3, 3] = np.swapaxes(head, 0, 1)
-    out[..., 3, 3] = 1.0
-    return out
 
 
 def joint_positions(motion, frames=None, tails=False):

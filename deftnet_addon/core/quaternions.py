@@ -42,15 +42,6 @@ def conjugate(q):
     return q
 
 
-def rotate(q, v):
-    """Rotate vectors ``v`` (..., 3) by unit quaternions ``q`` (..., 4)."""
-    q = np.asarray(q, dtype=np.float64)
-    v = np.asarray(v, dtype=np.float64)
-    u = q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + q[..., :1] * t + np.cross(u, t)
-
-
 def from_axis_angle(axis, angle):
     """Quaternion for a rotation of ``angle`` radians about ``axis`` (normalised here)."""
     axis = np.asarray(axis, dtype=np.float64)

@@ -81,10 +81,6 @@ def sample_motion(motion, times):
     return rotations, lerp(motion.locations), lerp(motion.scales)
 
 
-def _root_to_armature(motion, root):
-    return motion.rest[root][:3, :3]
-
-
 def _make_in_place(locations, boundaries, root, rest_rot, up):
     """Remove the root's horizontal progress cycle by cycle, keeping its sway."""
     out = locations.copy()
@@ -138,7 +134,7 @@ def retime_motion(motion, contacts, period, start=None, in_place=False, loop=Fal
     times = np.interp(out_frames, bounds, c)
     rotations, locations, scales = sample_motion(motion, times)
     up = np.asarray(up, dtype=np.float64)
-    rest_rot = _root_to_armature(motion, root)
+    rest_rot = motion.rest[root][:3, :3]          # root bone space -> armature
     if in_place:
         locations = _make_in_place(locations, bounds, root, rest_rot, up)
     if loop:
