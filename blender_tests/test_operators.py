@@ -12,7 +12,9 @@ anim_io = installed("blender.anim_io")
 
 BVH = os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_normal_001.bvh")
 needs_mocap = pytest.mark.skipif(not os.path.isfile(BVH), reason=f"shared mocap not found at {MOCAP}")
-DATA_CHANGING = ["mark_contact", "remove_contact", "clear_contacts", "detect_contacts", "retime"]
+DATA_CHANGING = ["mark_contact", "remove_contact", "clear_contacts", "detect_contacts", "retime",
+                 "show_ghosts", "clear_ghosts"]
+NEED_ARMATURE = [name for name in DATA_CHANGING if name != "clear_ghosts"]
 
 
 def _fails(operator, match, **kwargs):
@@ -34,7 +36,7 @@ def test_data_changing_operators_are_undoable(name):
     assert {'REGISTER', 'UNDO'} <= set(cls.bl_options)
 
 
-@pytest.mark.parametrize("name", DATA_CHANGING)
+@pytest.mark.parametrize("name", NEED_ARMATURE)
 def test_no_armature_gives_a_clear_message(empty_scene, name):
     with pytest.raises(RuntimeError, match="Select an armature"):
         getattr(bpy.ops.deftnet, name)()

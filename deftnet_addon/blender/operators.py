@@ -153,6 +153,7 @@ class DEFTNET_OT_show_ghosts(_ArmatureActionOperator, bpy.types.Operator):
     """Show each model's predicted future and the real future as ghosts that follow the playhead"""
     bl_idname = "deftnet.show_ghosts"
     bl_label = "Show Ghosts"
+    bl_options = {'REGISTER', 'UNDO'}      # the ghosts are scene data
 
     def run(self, context, obj, action):
         scene = context.scene
@@ -181,6 +182,7 @@ class DEFTNET_OT_clear_ghosts(bpy.types.Operator):
     """Remove every prediction ghost and its collection"""
     bl_idname = "deftnet.clear_ghosts"
     bl_label = "Clear Ghosts"
+    bl_options = {'REGISTER', 'UNDO'}      # the ghosts are scene data
 
     def execute(self, context):
         ghosts.clear(context.scene)
