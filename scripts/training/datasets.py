@@ -38,9 +38,9 @@ def clip_windows(clip, n_input, n_output, kernel, model_cfg, stride=1, extra_fut
     poses in each window's model frame.
     """
     dual = model_cfg.get("dual_window", False)
-    shift = history_shift(model_cfg, clip.period) if dual else None
     if dual and not np.isfinite(clip.period):
         return None
+    shift = history_shift(model_cfg, clip.period) if dual else None
     need = n_input + (shift or 0)
     fut = n_output + extra_future
     ends = mocap.window_ends(len(clip.positions), need, fut, stride)

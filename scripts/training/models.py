@@ -124,5 +124,30 @@ class FutureHead(nn.Module):
         return self.model(x)[:, self.model.M:, :self.out]
 
 
+def dual_window_state(single_state, dual_model):
+    """Weights for ``dual_model`` (2D channels) that reproduce a single-window model on W1.
+
+    The single-window (HistRep) state's encoders read only W1's channels (W2's conv weights
+    are zero), its adjacency fills the W1 and the W2 diagonal blocks (no cross-window edges
+    yet) and its batch-norm statistics serve both halves. The first D output channels of the
+    result then equal the single-window model's output exactly (eval mode), so fine-tuning
+    starts at the baseline and learns how far to use the history window.
+    """
+    out = {}
+    for name, target in dual_model.state_dict().items():
+        src = single_state[name]
+        if src.shape == target.shape:
+            out[name] = src.clone()
+        elif src.dim() == 3 and target.shape[1] == 2 * src.shape[1]:     # conv (d, D, k)
+            out[name] = torch.cat((src, torch.zeros_like(src)), dim=1)
+        elif src.dim() == 2 and target.shape == (2 * src.shape[0], 2 * src.shape[1]):
+            out[name] = torch.block_diag(src, src)                          # adjacency
+        elif src.dim() == 1 and target.shape[0] == 2 * src.shape[0]:       # BN node x feature
+            out[name] = torch.cat((src, src))
+        else:
+            raise ValueError(f"{name}: cannot widen {tuple(src.shape)} to {tuple(target.shape)}")
+    return out
+
+
 def count_parameters(model):
     return sum(p.numel() for p in model.parameters())

@@ -27,7 +27,7 @@ sys.path.insert(0, HERE)
 import datasets                                       # noqa: E402
 from datasets import ROOT                             # noqa: E402
 from export_onnx import export, parity                # noqa: E402
-from models import AttModel, count_parameters         # noqa: E402
+from models import AttModel, count_parameters, dual_window_state  # noqa: E402
 
 from deftnet_addon.core.config import load_config     # noqa: E402
 
@@ -52,10 +52,12 @@ def parse(argv=None):
     ap.add_argument("--train-files", nargs="*", default=None, help="relative paths (smoke test)")
     ap.add_argument("--val-files", nargs="*", default=None)
     ap.add_argument("--val-stride", type=int, default=5)
-    ap.add_argument("--variant", choices=("original", "retimed"), default=None,
-                    help="training motion (default: original for histrep, retimed for deftnet)")
+    ap.add_argument("--variant", choices=("original", "retimed", "both"), default=None,
+                    help="training and validation motion (default: original for histrep, "
+                         "retimed for deftnet; both = the two together)")
     ap.add_argument("--init", default=None,
-                    help="checkpoint (.pt) whose weights to load before training (continue a run)")
+                    help="checkpoint (.pt) whose weights to load before training (continue a "
+                         "run); a HistRep checkpoint for deftnet is widened to the dual window")
     ap.add_argument("--start-epoch", type=int, default=1,
                     help="first epoch of the schedule to run (with --init: continue a stopped run)")
     return ap.parse_args(argv)
@@ -99,11 +101,15 @@ def main(argv=None):
     os.makedirs(args.out, exist_ok=True)
     cfg = load_config()
     mcfg = cfg["models"][args.model]
-    retimed = (args.variant or ("retimed" if args.model == "deftnet" else "original")) == "retimed"
+    variant = args.variant or ("retimed" if args.model == "deftnet" else "original")
     joints = len(cfg["joints"])
     t0 = time.time()
-    train_clips = datasets.load_clips(args.data, cfg["split"], "train", retimed, args.train_files)
-    val_clips = datasets.load_clips(args.data, cfg["split"], "validation", retimed, args.val_files)
+
+    def clips(part, files):
+        return [clip for retimed in {"original": (False,), "retimed": (True,),
+                                     "both": (False, True)}[variant]
+                for clip in datasets.load_clips(args.data, cfg["split"], part, retimed, files)]
+    train_clips, val_clips = clips("train", args.train_files), clips("validation", args.val_files)
     train = datasets.build_windows(train_clips, cfg, mcfg, stride=1)
     val = datasets.build_windows(val_clips, cfg, mcfg, stride=args.val_stride)
     print(f"{args.model}: {len(train_clips)} train clips, {len(train['inputs'])} windows; "
@@ -114,7 +120,15 @@ def main(argv=None):
                      kernel_size=cfg["kernel_size"], dct_n=cfg["dct_n"],
                      input_n=cfg["input_frames"], output_n=cfg["output_frames"])
     if args.init:
-        model.load_state_dict(torch.load(args.init, weights_only=False)["state_dict"])
+        init = torch.load(args.init, weights_only=False)
+        if init["d_in"] == d_in:
+            model.load_state_dict(init["state_dict"])
+        elif 2 * init["d_in"] == d_in and mcfg.get("dual_window"):
+            model.load_state_dict(dual_window_state(init["state_dict"], model))
+            print(f"  init: single-window weights of {args.init} widened to the dual window",
+                  flush=True)
+        else:
+            raise SystemExit(f"{args.init}: {init['d_in']} input channels, this model has {d_in}")
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     gamma = GAMMA_END[args.model] ** (1.0 / hp["epochs"])
     n_params = count_parameters(model)
@@ -182,7 +196,7 @@ def main(argv=None):
                "out_features": 3 * joints, "parameters": n_params, "epochs": hp["epochs"],
                "epochs_run": epoch, "stride": hp["stride"], "batch": hp["batch"],
                "lr": args.lr, "lr_gamma": gamma, "seed": args.seed, "paper_config": args.paper,
-               "retimed_training_data": retimed, "best_epoch": best_epoch,
+               "training_motion": variant, "best_epoch": best_epoch,
                "val_mpjpe_mm": best, "train_windows": int(len(train["inputs"])),
                "val_windows": int(len(val["inputs"])), "train_clips": len(train_clips),
                "val_clips": len(val_clips), "train_seconds": round(train_s, 1),
