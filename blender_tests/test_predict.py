@@ -15,6 +15,7 @@ skeleton = installed("core.skeleton")
 bvh = installed("core.bvh")
 mocap = installed("core.mocap")
 h36m = installed("core.h36m")
+h36m_layout = installed("core.h36m_layout")
 anchors = installed("core.anchors")
 dct = installed("core.dct")
 metrics = installed("core.metrics")
@@ -231,14 +232,105 @@ def test_h36m_reader_fk_and_test_windows(tmp_path):
     pos = h36m.forward_kinematics(back[::2], sk)
     assert pos.shape == (350, 32, 3)
     assert np.abs(pos[:, [0, 1, 6, 11]] - pos[:1, [0, 1, 6, 11]]).max() < 1e-3  # fixed joints
-    assert h36m.joints22(pos).shape == (350, 22, 3)
-    full = h36m.rebuild32(h36m.joints22(pos), pos, sk)
+    assert h36m_layout.joints22(pos).shape == (350, 22, 3)
+    full = h36m_layout.rebuild32(h36m_layout.joints22(pos), pos)
     assert np.allclose(full[:, 16], full[:, 13]) and np.allclose(full[:, 31], full[:, 30])
     s1, s2 = h36m.test_indices_256(350, 400)
     assert len(s1) == len(s2) == 128 and s1.min() >= 16 and s1.max() < 200
     assert np.array_equal(s1, h36m.test_indices_256(350, 400)[0])      # fresh seed each call
     from_motion = installed("core.motion").joint_positions(h36m.to_motion(back, sk))
     assert np.abs(from_motion - h36m.forward_kinematics(back, sk)).max() < 1e-2
+
+
+def _skeleton_path():
+    path = os.path.join(os.path.dirname(MOCAP), "h36m_skeleton.json")
+    if not os.path.isfile(path):
+        pytest.skip("h36m_skeleton.json not found")
+    return path
+
+
+def test_h36m_layout_matches_the_skeleton_file():
+    sk = h36m.load_skeleton(_skeleton_path())
+    assert list(h36m_layout.USED) == sk["joints_used_22"]
+    assert [sk["names"][i] for i in h36m_layout.USED] == list(h36m_layout.JOINTS)
+    assert list(h36m_layout.FIXED) == sk["joints_fixed_after_root_zeroing"]
+    assert h36m_layout.DUPLICATES == {int(k): v for k, v in sk["joints_duplicated"].items()}
+    assert h36m.split_for(["walkingtogether", "walking"])["validation"] == ["S1"]   # C.3
+    assert h36m.split_for(h36m.ACTIONS) == {k: sk["split"][k] for k in ("train", "validation",
+                                                                         "test")}   # A.6
+
+
+def test_32_joint_metric_hand_computed_on_fk_of_written_files(tmp_path):
+    sk = h36m.load_skeleton(_skeleton_path())
+    rows = _write_h36m(tmp_path, "S5", "walking", 1, 400, 3)
+    gt32 = h36m.forward_kinematics(h36m.read_expmap(tmp_path / "S5" / "walking_1.txt")[::2],
+                                   sk).astype(np.float64)
+    gt32 = np.stack([gt32[e + 1:e + 11] for e in (60, 90, 120)])          # (3, 10, 32, 3)
+    assert np.abs(gt32[..., 13, :] - gt32[..., 24, :]).max() < 1e-3 and rows.shape[1] == 99
+    exact = h36m_layout.joints22(gt32)
+    assert np.abs(metrics.mpjpe32_per_window(exact, gt32)).max() < 1e-9
+    for joint32, copies in ((19, 2), (14, 1), (13, 3)):  # LeftHand (+20), Head, Neck (+16, +24)
+        pred = exact.copy()
+        pred[..., h36m_layout.USED.index(joint32), :] += [3.0, 0.0, 4.0]       # 5 mm off
+        err = metrics.mpjpe32_per_window(pred, gt32)
+        assert err.shape == (3, 10) and np.allclose(err, 5.0 * copies / 32.0)
+        e22 = np.linalg.norm(pred - exact, axis=-1)
+        assert np.allclose(e22 @ h36m_layout.weights32(), err)           # training's form
+    pred = exact + np.random.default_rng(0).normal(size=exact.shape)
+    full = gt32.copy()
+    full[..., list(h36m_layout.USED), :] = pred
+    for dup, src in h36m_layout.DUPLICATES.items():
+        full[..., dup, :] = pred[..., h36m_layout.USED.index(src), :]
+    by_hand = np.linalg.norm(full - gt32, axis=-1).sum(axis=-1) / 32.0
+    assert np.allclose(metrics.mpjpe32_per_window(pred, gt32), by_hand)
+
+
+def _load_evaluate():
+    import importlib.util
+    import sys
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("deftnet_evaluate",
+                                                  os.path.join(root, "scripts", "evaluate.py"))
+    module = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, os.path.join(root, "scripts"))
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_evaluate_h36m_22_joint_model_dir_reports_the_32_joint_metric(tmp_path, capsys):
+    """A model dir for the H3.6M 22 joints (baselines only: no torch here) is scored the
+    paper's way; zero velocity matches a direct 32-joint computation on the same windows."""
+    sk_path = _skeleton_path()
+    sk = h36m.load_skeleton(sk_path)
+    data = tmp_path / "h36m"
+    rows = [_write_h36m(data, "S5", "walking", sub, 900 + 100 * sub, sub) for sub in (1, 2)]
+    _write_h36m(data, "S5", "eating", 1, 900, 5)                 # not a trained action
+    _write_h36m(data, "S5", "eating", 2, 900, 6)
+    cfg = config.load_config()
+    cfg.pop("_dir")
+    cfg.update(skeleton="h36m22", joints=list(h36m_layout.JOINTS),
+               split=dict(h36m.split_for(["walking"]), actions=["walking"]))
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "models.json").write_text(json.dumps(cfg))
+    rep = _load_evaluate().main(["--data", str(data), "--format", "h36m", "--skeleton", sk_path,
+                                 "--model-dir", str(tmp_path / "models"),
+                                 "--models", "zero_velocity,constant_velocity"])
+    assert rep["skeleton"] == "h36m22" and rep["metric"].startswith("the paper's 32-joint")
+    assert "paper's protocol" in rep["protocol"] and "32-joint metric" in rep["protocol"]
+    assert rep["windows"] == 256 and set(rep["mpjpe_mm_per_action"]) == {"walking"}
+    assert "mpjpe_root_relative_mm" not in rep
+    assert "the paper's 32-joint MPJPE" in capsys.readouterr().out
+    pos = [h36m.forward_kinematics(r[::2], sk).astype(np.float64) for r in rows]
+    starts = h36m.test_indices_256(len(pos[0]), len(pos[1]))
+    errs = []
+    for p, s in zip(pos, starts):
+        ends = s + 49
+        fut = p[ends[:, None] + 1 + np.arange(25)]
+        errs.append(np.linalg.norm(fut - p[ends][:, None], axis=-1).mean(axis=-1))
+    assert np.allclose(rep["mpjpe_mm"]["zero_velocity"], np.concatenate(errs).mean(0),
+                       atol=1e-3)
+    cv = rep["mpjpe_mm"]["constant_velocity"]
+    assert len(cv) == 25 and cv[0] < rep["mpjpe_mm"]["zero_velocity"][0]
 
 
 def test_anchor_csv_reader(tmp_path):
@@ -251,10 +343,9 @@ def test_anchor_csv_reader(tmp_path):
     assert table[anchors.anchor_key("S5", "walkingtogether", 2)] == (81, [0, 90, 171])
 
 
-def test_evaluate_script_h36m_protocol_on_written_files(tmp_path):
-    """scripts/evaluate.py end to end on exp-map files we write: 256-window protocol, JSON."""
-    import importlib.util
-    import sys
+def test_evaluate_script_h36m_protocol_on_written_files(tmp_path, capsys):
+    """scripts/evaluate.py end to end on exp-map files we write: 256-window protocol, JSON;
+    the shipped (canonical-joint) models are labelled as not the paper's 32-joint metric."""
     sk_path = os.path.join(os.path.dirname(MOCAP), "h36m_skeleton.json")
     if not os.path.isfile(sk_path):
         pytest.skip("h36m_skeleton.json not found")
@@ -269,12 +360,7 @@ def test_evaluate_script_h36m_protocol_on_written_files(tmp_path):
     (tmp_path / "anchors.csv").write_text(
         "File,Period,mp4,mp4,Start\n"
         f"walking1_s5.txt,55,a,b,{frames}\nwalking2_s5.txt,55,a,b,{frames}\n")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location("deftnet_evaluate",
-                                                  os.path.join(root, "scripts", "evaluate.py"))
-    module = importlib.util.module_from_spec(spec)
-    sys.path.insert(0, os.path.join(root, "scripts"))
-    spec.loader.exec_module(module)
+    module = _load_evaluate()
     report = tmp_path / "r.json"
     module.main(["--data", str(tmp_path), "--format", "h36m", "--skeleton", sk_path,
                  "--anchors", str(tmp_path / "anchors.csv"), "--both", "--report", str(report),
@@ -286,4 +372,11 @@ def test_evaluate_script_h36m_protocol_on_written_files(tmp_path):
         assert 200 <= r["windows"] <= 256                   # 128 + 128 minus dropped starts
         assert set(r["mpjpe_mm"]) == {"zero_velocity", "constant_velocity", "histrep", "deftnet"}
         assert all(len(v) == 25 for v in r["mpjpe_mm"].values())
+        assert r["skeleton"] == "canonical19"
+        for field in ("metric", "protocol"):
+            assert "19 canonical joints" in r[field], r[field]
+            assert "NOT the paper's 32-joint metric" in r[field], r[field]
     assert out["original"]["clips"][0]["period"] == 27.5    # 55 raw 50 Hz frames
+    titles = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("**")]
+    assert titles and all("19-canonical-joint" in t and "NOT the paper's 32-joint" in t
+                          for t in titles), titles

@@ -8,11 +8,14 @@
 DIR (every BVH when none matches, or with ``--all-files``); ``--format h36m`` reads the
 exponential-map layout (S*/<action>_<subact>.txt) and uses the paper's test subject S5 and
 256 seeded windows per action. Every model is scored on the *same* windows: those with
-enough history for the most demanding requested model (DeFT's dual window). Errors are
-the mean Euclidean distance (mm) over the 19 canonical joints, frame k = 40*k ms after
-the last observed pose (the hips trajectory is included). ``--retimed`` evaluates motion
-re-timed on detected contacts (or on ``--anchors`` for h36m); ``--both`` writes
-``{"original": report, "retimed": report}``.
+enough history for the most demanding requested model (DeFT's dual window). With models
+trained on the paper's 22 H3.6M joints (``"skeleton": "h36m22"``, ``train.py --format
+h36m``) the metric is the paper's: predictions placed into the 32-joint skeleton, mean over
+the 32 joints (method.md D.1). With canonical-joint models (the shipped ones) errors are the
+mean Euclidean distance (mm) over the 19 canonical joints (hips trajectory included), which
+the tables and the report say. Frame k = 40*k ms after the last observed pose. ``--retimed``
+evaluates motion re-timed on detected contacts (or on ``--anchors`` for h36m); ``--both``
+writes ``{"original": report, "retimed": report}``.
 """
 import argparse
 import json
@@ -25,15 +28,21 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _core_import  # noqa: E402,F401
 
-from deftnet_addon.core import h36m, mocap                        # noqa: E402
-from deftnet_addon.core.anchors import anchor_key, read_anchors   # noqa: E402
-from deftnet_addon.core.config import history_shift, load_config  # noqa: E402
-from deftnet_addon.core.features import canonical_positions, resample  # noqa: E402
-from deftnet_addon.core.period import period_from_contacts        # noqa: E402
-from deftnet_addon.core.retime import resolve_period, retime_motion  # noqa: E402
+from deftnet_addon.core import h36m, h36m_clips, h36m_layout, mocap  # noqa: E402
+from deftnet_addon.core.anchors import read_anchors               # noqa: E402
+from deftnet_addon.core.config import history_shift, load_config, skeleton_of  # noqa: E402
+from deftnet_addon.core.metrics import mpjpe32_per_window, mpjpe_per_window  # noqa: E402
 
 ALL_MODELS = ("zero_velocity", "constant_velocity", "histrep", "deftnet")
-TABLE_FRAMES = (1, 3, 5, 8, 9, 10, 15, 20, 25)
+TABLE_FRAMES = (1, 3, 5, 8, 9, 10, 15, 20, 25)       # the paper's Table 1 frames first
+SHARED_SKELETON = os.path.join(_core_import.ROOT, "..", "shared", "data", "h36m_skeleton.json")
+METRIC_19 = "mean Euclidean error over the 19 canonical joints (mm), hips trajectory included"
+NOT_PAPER = ("NOT the paper's 32-joint metric: these are 19-canonical-joint models, not "
+             "Human3.6M 22-joint models (train them with train.py --format h36m)")
+METRIC_32 = ("the paper's 32-joint MPJPE (mm, method.md D.1): the 22 predicted joints placed "
+             "into the ground-truth 32-joint skeleton (fixed joints from ground truth, "
+             "duplicates copied from their predicted partners), mean over all 32 joints of "
+             "root-zeroed poses")
 
 
 def parse(argv=None):
@@ -53,7 +62,9 @@ def parse(argv=None):
                     help="bvh: which part of the split to evaluate (default test)")
     ap.add_argument("--anchors", help="h36m: authors' anchor CSV (else contacts are detected)")
     ap.add_argument("--skeleton", default=None, help="h36m skeleton JSON")
-    ap.add_argument("--actions", default=None, help="h36m: comma list (default all 15)")
+    ap.add_argument("--actions", default=None,
+                    help="h36m: comma list (default: the actions an h36m22 model was trained "
+                         "on, all 15 for canonical-joint models)")
     ap.add_argument("--subject", default="S5")
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args(argv)
@@ -83,41 +94,20 @@ def bvh_clips(args, cfg, retimed):
     return clips, (f"{args.part} split" if chosen is test else "all files")
 
 
-def h36m_clips(args, cfg, retimed):
-    skel_path = args.skeleton or os.path.join(os.path.dirname(os.path.abspath(args.data)),
-                                              "h36m_skeleton.json")
-    if not os.path.isfile(skel_path):
-        skel_path = os.path.join(_core_import.ROOT, "..", "shared", "data", "h36m_skeleton.json")
-    sk = h36m.load_skeleton(skel_path)
-    actions = args.actions.split(",") if args.actions else h36m.ACTIONS
-    files = h36m.list_files(args.data, [args.subject], actions)
+def h36m_test_clips(args, cfg, retimed):
+    """{(action, subact): Clip} of the test subject, in the joints of the models."""
+    sk = h36m.load_skeleton(h36m.find_skeleton(args.data, args.skeleton, SHARED_SKELETON))
+    joints = skeleton_of(cfg)
+    if args.actions:
+        actions = args.actions.split(",")
+    elif joints == h36m_layout.SKELETON:
+        actions = cfg["split"].get("actions", h36m.ACTIONS)
+    else:
+        actions = h36m.ACTIONS
     anchors = read_anchors(args.anchors) if args.anchors else {}
-    out = {}
-    for (subj, action, sub), path in files.items():
-        rows = h36m.read_expmap(path)
-        motion = h36m.to_motion(rows, sk, fps=50.0)
-        key = anchor_key(subj, action, sub)
-        if key in anchors:
-            period50, contacts = anchors[key]
-            contacts = np.unique(np.asarray(contacts, np.float64))
-            src = "anchors"
-        else:
-            pos50 = canonical_positions(motion)
-            contacts = mocap.right_foot_contacts(pos50, 50.0).astype(np.float64)
-            period50 = resolve_period(contacts) if len(contacts) >= 2 else None
-            src = "contacts"
-        if retimed:
-            if period50 is None:
-                print(f"  skipped {path}: no contacts to re-time", file=sys.stderr)
-                continue
-            motion = retime_motion(motion, contacts, float(period50), up=(0.0, 1.0, 0.0)).motion
-            period = float(period50) * cfg["fps"] / 50.0
-        else:
-            period = period_from_contacts(contacts, 50.0, cfg["fps"]) if len(contacts) >= 2 else np.nan
-        pos = canonical_positions(motion)[::2].astype(np.float64)      # rows 0, 2, 4, ... (A.2)
-        out[(action, sub)] = mocap.Clip(f"{subj}/{action}_{sub}", pos, float(period), src,
-                                        contacts / 2.0, 50.0, retimed)
-    return out
+    clips = h36m_clips.load_clips(args.data, sk, [args.subject], actions, anchors, retimed,
+                                  joints, log=lambda msg: print(msg, file=sys.stderr))
+    return {(action, sub): c for (_, action, sub), c in clips.items()}
 
 
 # ---------------------------------------------------------------- evaluation
@@ -150,47 +140,62 @@ def predict_all(models, predictor, hist, shift, frames, n_input):
     return out
 
 
-def evaluate_windows(items, models, predictor, cfg, frames):
-    """items: list of (clip, ends, shift). Returns per-model (W, frames) errors, in world
-    space and root-relative (each pose minus its own hips, as the paper's metric)."""
+def evaluate_windows(items, models, predictor, cfg, frames, paper32=False):
+    """items: list of (clip, ends, shift, group). Returns per-model (W, frames) errors, the
+    root-relative ones (each pose minus its own hips; none with ``paper32``, whose poses are
+    root-zeroed) and each window's group. ``paper32``: 22-joint predictions scored with the
+    paper's 32-joint metric against ``clip.full``."""
     errs = {m: [] for m in models}
     rel = {m: [] for m in models}
+    groups = []
     n = cfg["input_frames"]
-    for clip, ends, shift in items:
+    for clip, ends, shift, group in items:
         if len(ends) == 0:
             continue
         need = n + (shift or 0)
         hist = clip.positions[ends[:, None] - need + 1 + np.arange(need)[None, :]]
-        gt = clip.positions[ends[:, None] + 1 + np.arange(frames)[None, :]]
+        fut = ends[:, None] + 1 + np.arange(frames)[None, :]
+        gt = clip.positions[fut]
         sh = None if shift is None else np.full(len(ends), shift)
         preds = predict_all(models, predictor, hist, sh, frames, n)
+        groups += [group] * len(ends)
         for m, p in preds.items():
-            errs[m].append(np.linalg.norm(p - gt, axis=-1).mean(axis=-1))
-            rel[m].append(np.linalg.norm((p - p[:, :, :1]) - (gt - gt[:, :, :1]),
-                                         axis=-1).mean(axis=-1))
+            if paper32:
+                errs[m].append(mpjpe32_per_window(p, clip.full[fut]))
+                continue
+            errs[m].append(mpjpe_per_window(p, gt))
+            rel[m].append(mpjpe_per_window(p - p[:, :, :1], gt - gt[:, :, :1]))
 
     def cat(d):
         return {m: np.concatenate(v) if v else np.zeros((0, frames)) for m, v in d.items()}
-    return cat(errs), cat(rel)
+    return cat(errs), (None if paper32 else cat(rel)), np.array(groups, dtype=object)
+
+
+def _curves(errs, sel=slice(None)):
+    return {m: [round(float(v), 3) for v in e[sel].mean(axis=0)] if len(e[sel]) else []
+            for m, e in errs.items()}
 
 
 def run(args, cfg, predictor, retimed):
     frames = args.frames
     items, clips_info = [], []
+    paper32 = skeleton_of(cfg) == h36m_layout.SKELETON
     if args.format == "bvh":
+        if paper32:
+            raise SystemExit(f"the models in {cfg['_dir']} are for the Human3.6M 22 joints: "
+                             "use --format h36m")
         clips, chosen = bvh_clips(args, cfg, retimed)
         for c in clips:
             need, shift = shifts_for(args.models, cfg, c.period)
             if need is None:
                 continue
             ends = mocap.window_ends(len(c.positions), need, frames, args.stride)
-            items.append((c, ends, shift))
+            items.append((c, ends, shift, None))
             clips_info.append({"clip": c.name, "frames": int(len(c.positions)),
                                "period": round(c.period, 2), "windows": int(len(ends))})
         protocol = f"bvh {chosen}, window stride {args.stride}"
     else:
-        by_key = h36m_clips(args, cfg, retimed)
-        chosen = "S5"
+        by_key = h36m_test_clips(args, cfg, retimed)
         actions = sorted({a for a, _ in by_key})
         skipped = 0
         for action in actions:
@@ -206,22 +211,28 @@ def run(args, cfg, predictor, retimed):
                 ends = starts + need - 1
                 ok = (starts >= 0) & (ends + frames < len(c.positions))
                 skipped += int((~ok).sum())
-                items.append((c, ends[ok], shift))
+                items.append((c, ends[ok], shift, action))
                 clips_info.append({"clip": c.name, "frames": int(len(c.positions)),
                                    "period": round(c.period, 2), "windows": int(ok.sum())})
-        protocol = (f"h36m {args.subject}, 256 seeded windows per action "
-                    f"({skipped} dropped: start < 0 with DeFT's longer history)")
-    errs, rel = evaluate_windows(items, args.models, predictor, cfg, frames)
+        dropped = f"{skipped} dropped: start < 0 with DeFT's longer history"
+        protocol = (f"h36m {args.subject}, the paper's protocol: 256 seeded windows per action, "
+                    f"32-joint metric ({dropped})" if paper32 else
+                    f"h36m {args.subject}, 256 seeded windows per action ({dropped}), scored on "
+                    f"19 canonical joints: {NOT_PAPER}")
+    errs, rel, groups = evaluate_windows(items, args.models, predictor, cfg, frames, paper32)
     w = len(next(iter(errs.values())))
-    return {"fps": cfg["fps"], "windows": int(w), "frames": list(range(1, frames + 1)),
-            "mpjpe_mm": {m: [round(float(v), 3) for v in e.mean(axis=0)] if len(e) else []
-                         for m, e in errs.items()},
-            "mpjpe_root_relative_mm": {m: [round(float(v), 3) for v in e.mean(axis=0)]
-                                       if len(e) else [] for m, e in rel.items()},
-            "retimed": retimed, "protocol": protocol,
-            "metric": "mean Euclidean error over the 19 canonical joints (mm), hips trajectory "
-                      "included",
-            "clips": clips_info}
+    report = {"fps": cfg["fps"], "windows": int(w), "frames": list(range(1, frames + 1)),
+              "mpjpe_mm": _curves(errs), "retimed": retimed, "protocol": protocol,
+              "skeleton": skeleton_of(cfg),
+              "metric": METRIC_32 if paper32 else METRIC_19 + (
+                  "; " + NOT_PAPER if args.format == "h36m" else ""),
+              "clips": clips_info}
+    if rel is not None:
+        report["mpjpe_root_relative_mm"] = _curves(rel)
+    if args.format == "h36m":
+        report["mpjpe_mm_per_action"] = {a: _curves(errs, groups == a)
+                                         for a in sorted(set(groups))}
+    return report
 
 
 # ---------------------------------------------------------------- output
@@ -298,12 +309,20 @@ def main(argv=None):
     reports = {}
     for rt in variants:
         name = "retimed" if rt else "original"
-        reports[name] = run(args, cfg, predictor, rt)
-        print(table(reports[name], f"{args.format} {name} motion, MPJPE (mm) per frame"))
+        rep = reports[name] = run(args, cfg, predictor, rt)
+        if rep["skeleton"] == h36m_layout.SKELETON:
+            what = f"the paper's 32-joint MPJPE (mm), {args.subject}, 256 windows per action"
+        elif args.format == "h36m":
+            what = ("19-canonical-joint MPJPE (mm), NOT the paper's 32-joint metric (the models "
+                    "are not Human3.6M models)")
+        else:
+            what = "MPJPE (mm) per frame"
+        print(table(rep, f"{args.format} {name} motion, {what}"))
         print()
-        print(table(reports[name], f"{args.format} {name} motion, root-relative MPJPE (mm)",
-                    "mpjpe_root_relative_mm"))
-        print()
+        if "mpjpe_root_relative_mm" in rep:
+            print(table(rep, f"{args.format} {name} motion, root-relative {what}",
+                        "mpjpe_root_relative_mm"))
+            print()
     print(f"({time.time() - t0:.1f} s)")
     out = reports if args.both else next(iter(reports.values()))
     if args.report:

@@ -4,6 +4,7 @@ import os
 
 MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
 CONFIG_NAME = "models.json"
+CANONICAL_SKELETON = "canonical19"
 
 
 class ModelConfigError(ValueError):
@@ -27,3 +28,9 @@ def load_config(model_dir=None):
 def history_shift(model_cfg, period):
     """Frames between a pose and its dual-window partner: round(cycles * period) + offset."""
     return int(round(model_cfg.get("period_cycles", 1) * float(period))) + int(model_cfg.get("offset", 0))
+
+
+def skeleton_of(cfg):
+    """The skeleton a configuration's models are for: ``"canonical19"`` (the add-on's joints,
+    the default) or ``"h36m22"`` (the paper's Human3.6M joints, :mod:`.h36m_layout`)."""
+    return cfg.get("skeleton", CANONICAL_SKELETON)

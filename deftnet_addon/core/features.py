@@ -131,6 +131,12 @@ def model_frame_from_yup(ref_pose, up_axis=1, unit_to_mm=10.0):
                       up_axis, unit_to_mm)
 
 
+def identity_frame(batch, up_axis=1, unit_to_mm=10.0):
+    """ModelFrame that keeps Y-up mm positions as they are (H3.6M: root already zeroed)."""
+    return ModelFrame(np.zeros((batch, 3)), np.tile(np.eye(3), (batch, 1, 1)), up_axis,
+                      unit_to_mm)
+
+
 def model_frame(world_ref_pose, up_axis=1, unit_to_mm=10.0):
     """ModelFrame of world reference poses (..., J, 3) (usually the last observed pose)."""
     return model_frame_from_yup(world_to_yup_mm(world_ref_pose, up_axis, unit_to_mm),

@@ -1,10 +1,10 @@
-"""Human3.6M exponential-map files (method.md A): reader, FK, 22-joint layout, test windows.
+"""Human3.6M exponential-map files (method.md A): reader, FK, split, test windows.
 
 Files are ``S{s}/{action}_{subact}.txt``: comma-separated rows at 50 Hz of 99 floats (root
 position mm, then 32 exp-map rotations, the root's first). Skeleton constants come from
-``h36m_skeleton.json`` (offsets in mm, parents, the 22 joints used, fixed and duplicate
-joints). FK uses row vectors as the release does; :func:`to_motion` gives the same poses as
-a :class:`~.motion.Motion` (column-vector local rotation = exp-map of ``-r``) so the shared
+``h36m_skeleton.json`` (offsets in mm, parents); the 22-joint layout is :mod:`.h36m_layout`.
+FK uses row vectors as the release does; :func:`to_motion` gives the same poses as a
+:class:`~.motion.Motion` (column-vector local rotation = exp-map of ``-r``) so the shared
 retimer and canonical-joint code apply.
 """
 import json
@@ -19,6 +19,28 @@ from .motion import Motion
 ACTIONS = ("walking", "eating", "smoking", "discussion", "directions", "greeting", "phoning",
            "posing", "purchases", "sitting", "sittingdown", "takingphoto", "waiting",
            "walkingdog", "walkingtogether")
+DEFT_ACTIONS = ("walking", "walkingtogether")
+_SPLIT_ALL = {"train": ["S1", "S6", "S7", "S8", "S9"], "validation": ["S11"], "test": ["S5"]}
+_SPLIT_DEFT = {"train": ["S11", "S6", "S7", "S8", "S9"], "validation": ["S1"], "test": ["S5"]}
+
+
+def split_for(actions):
+    """Subjects of each part: the DeFT-Net fork's split for its two walking actions
+    (method.md C.3), the original HistRep split otherwise (A.6)."""
+    chosen = _SPLIT_DEFT if sorted(actions) == sorted(DEFT_ACTIONS) else _SPLIT_ALL
+    return {part: list(subjects) for part, subjects in chosen.items()}
+
+
+def find_skeleton(data_dir, explicit=None, fallback=None):
+    """Path of ``h36m_skeleton.json``: ``explicit``, else beside or inside ``data_dir``,
+    else ``fallback``; raises FileNotFoundError naming the places looked at."""
+    tried = [explicit] if explicit else [
+        os.path.join(os.path.dirname(os.path.abspath(data_dir)), "h36m_skeleton.json"),
+        os.path.join(data_dir, "h36m_skeleton.json")] + ([fallback] if fallback else [])
+    for path in tried:
+        if os.path.isfile(path):
+            return path
+    raise FileNotFoundError("h36m_skeleton.json not found (tried " + ", ".join(tried) + ")")
 
 
 def load_skeleton(path):
@@ -103,20 +125,6 @@ def to_motion(rows, skeleton, fps=50.0, zero_root=True):
                   scales=np.ones((f, 32, 3)))
 
 
-def joints22(positions):
-    """(F, 32, 3) -> (F, 22, 3) the model's joints (method.md A.5)."""
-    return positions[:, _USED]
-
-
-def rebuild32(pred22, gt32, skeleton):
-    """Full 32-joint poses: fixed joints from ``gt32``, duplicates copied (method.md A.5)."""
-    out = np.array(gt32, dtype=np.float64)
-    out[..., skeleton["joints_used_22"], :] = pred22
-    for dup, src in skeleton["joints_duplicated"].items():
-        out[..., int(dup), :] = out[..., int(src), :]
-    return out
-
-
 def test_indices_256(n1, n2, history=50, seed=1234567890):
     """128 + 128 window starts for one action (``find_indices_256``, method.md A.7).
 
@@ -130,5 +138,3 @@ def test_indices_256(n1, n2, history=50, seed=1234567890):
         b.append(rng.randint(16, n2 - 150))
     return np.array(a) + 50 - history, np.array(b) + 50 - history
 
-
-_USED = [2, 3, 4, 5, 7, 8, 9, 10, 12, 13, 14, 15, 17, 18, 19, 21, 22, 25, 26, 27, 29, 30]

@@ -1,5 +1,7 @@
-"""Per-frame MPJPE."""
+"""Per-frame MPJPE, and the paper's 32-joint Human3.6M variant (method.md D.1)."""
 import numpy as np
+
+from .h36m_layout import rebuild32
 
 
 def mpjpe_per_frame(pred, target):
@@ -19,3 +21,10 @@ def mpjpe_per_window(pred, target):
     """(W, T): per-window, per-frame MPJPE (mean over joints)."""
     return np.linalg.norm(np.asarray(pred, np.float64) - np.asarray(target, np.float64),
                           axis=-1).mean(axis=-1)
+
+
+def mpjpe32_per_window(pred22, gt32):
+    """(W, T): the paper's metric of 22-joint predictions (W, T, 22, 3) against the 32 FK
+    joints (W, T, 32, 3): fixed joints from ground truth, duplicates copied from their
+    predicted partners, mean over all 32 joints."""
+    return mpjpe_per_window(rebuild32(pred22, gt32), gt32)

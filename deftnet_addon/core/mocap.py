@@ -24,7 +24,10 @@ _J = {name: i for i, name in enumerate(CANONICAL_JOINTS)}
 
 @dataclass
 class Clip:
-    """One motion at the model rate: positions (F, J, 3) Y-up mm, period in model frames."""
+    """One motion at the model rate: positions (F, J, 3) Y-up mm, period in model frames.
+
+    full: the 32 FK joints (F, 32, 3) of a Human3.6M clip, for the paper's metric.
+    """
     name: str
     positions: np.ndarray
     period: float
@@ -32,6 +35,7 @@ class Clip:
     contacts: np.ndarray
     source_fps: float
     retimed: bool = False
+    full: np.ndarray = None
 
 
 def right_foot_contacts(positions, fps, up=(0.0, 1.0, 0.0)):

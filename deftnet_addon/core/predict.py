@@ -8,13 +8,17 @@ contacts, given directly, or estimated from the motion by autocorrelation, which
 returned info says), and rolls the 10-frame graph forward on the extended history as
 method.md B.9 does, re-expressing each pass in the frame of its newest pose, until the
 requested number of 25 fps frames exists. Results are world positions at the same units.
+Models trained on the paper's Human3.6M 22 joints (``"skeleton": "h36m22"`` in
+``models.json``) run through :meth:`Predictor.rollout_yup` on root-zeroed H3.6M positions,
+without the per-window reference frame; the armature-facing methods refuse them.
 """
 import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import history_shift, load_config
+from . import h36m_layout
+from .config import CANONICAL_SKELETON, history_shift, load_config, skeleton_of
 from .features import resample, world_to_yup_mm, yup_mm_to_world
 from .period import estimate_period, period_from_contacts
 from .skeleton import CANONICAL_JOINTS
@@ -79,8 +83,12 @@ class Predictor:
         self.n_input = int(self.config["input_frames"])
         self.n_output = int(self.config["output_frames"])
         self.joints = tuple(self.config["joints"])
-        if self.joints != tuple(CANONICAL_JOINTS):
-            raise PredictError("models.json joint order differs from the canonical skeleton")
+        self.skeleton = skeleton_of(self.config)
+        expected = {CANONICAL_SKELETON: CANONICAL_JOINTS, h36m_layout.SKELETON: h36m_layout.JOINTS}
+        if self.skeleton not in expected:
+            raise PredictError(f"models.json names an unknown skeleton {self.skeleton!r}")
+        if self.joints != tuple(expected[self.skeleton]):
+            raise PredictError(f"models.json joint order differs from the {self.skeleton} skeleton")
         ort = _import_ort(self.config.get("min_onnxruntime", "1.14.0"))
         self.ort_version = ort.__version__
         self.threads = int(threads)
@@ -137,7 +145,8 @@ class Predictor:
         j = ext.shape[2]
         produced = 0
         while produced < frames:
-            x, frame = model_inputs(ext, self.n_input, shifts)
+            x, frame = model_inputs(ext, self.n_input, shifts,
+                                    reframe=self.skeleton == CANONICAL_SKELETON)
             y = self.run(model, x).reshape(len(ext), self.n_output, j, 3)
             inv = np.einsum("bji,bfkj->bfki", frame.rotation, y) + frame.origin[:, None, None]
             ext = np.concatenate((ext, inv), axis=1)
@@ -145,6 +154,12 @@ class Predictor:
         return ext[:, ext.shape[1] - produced:][:, :frames]
 
     # ---- high level: world positions at any fps ----------------------------------------
+    def _require_canonical(self):
+        if self.skeleton != CANONICAL_SKELETON:
+            raise PredictError(f"the models in {self.model_dir} are for the {self.skeleton} "
+                               "skeleton (Human3.6M joints), not the add-on's canonical joints; "
+                               "use scripts/evaluate.py --format h36m with them")
+
     def resolve_period(self, positions_yup_25, period=None, contacts=None, source_fps=None):
         """(period in model frames, source) from a given period, contacts, or the motion."""
         if period is not None:
@@ -165,6 +180,7 @@ class Predictor:
         contacts: source frame indices of right-foot contacts (used when no period is given;
         estimated from the motion when neither is). Returns a :class:`Prediction` at 25 fps.
         """
+        self._require_canonical()
         if model not in self.sessions:
             raise PredictError(f"model {model!r} is not loaded; loaded: "
                                + ", ".join(self.sessions))
@@ -205,6 +221,7 @@ class Predictor:
         (default: every frame with enough history). Returns (frames_used, Prediction) with
         positions (len(frames_used), frames, 19, 3).
         """
+        self._require_canonical()
         pos = np.asarray(positions, dtype=np.float64)
         if not np.isfinite(pos).all():
             raise PredictError("joint positions contain NaN or infinite values")

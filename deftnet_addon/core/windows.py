@@ -1,14 +1,15 @@
 """Model inputs from a 25 fps joint-position history (the same code for training and the add-on).
 
 A history is (B, H, J, 3) in Y-up millimetres at the model rate (see :mod:`.features`).
-Every window is expressed in the model frame of its last pose. HistRep reads the last N
+Every canonical-joint window is expressed in the model frame of its last pose; H3.6M
+22-joint windows are used as they are (root zeroed, fixed heading: method.md A.3). HistRep reads the last N
 poses; DeFT-Net's dual window (method.md C.4) stacks each of those poses with the pose
 ``shift`` frames earlier (``shift = round(cycles * period) + offset``), W1's channels first,
 so it needs ``H >= N + shift``. The stacking happens here, outside the ONNX graph.
 """
 import numpy as np
 
-from .features import flatten, model_frame_from_yup
+from .features import flatten, identity_frame, model_frame_from_yup
 
 
 class HistoryError(ValueError):
@@ -20,11 +21,12 @@ def required_history(n_input, shift=None):
     return int(n_input) + (0 if shift is None else int(shift))
 
 
-def model_inputs(history, n_input, shifts=None, up_axis=1, unit_to_mm=10.0):
+def model_inputs(history, n_input, shifts=None, up_axis=1, unit_to_mm=10.0, reframe=True):
     """Features (B, N, 3J or 6J) float32 and the windows' :class:`~.features.ModelFrame`.
 
     history: (B, H, J, 3) Y-up mm; shifts: None (HistRep) or int / (B,) ints (DeFT).
-    ``up_axis``/``unit_to_mm`` are stored on the frame for the way back to the world.
+    ``up_axis``/``unit_to_mm`` are stored on the frame for the way back to the world;
+    ``reframe`` False (H3.6M joints) keeps the identity frame.
     """
     history = np.asarray(history, dtype=np.float64)
     if history.ndim != 4 or history.shape[-1] != 3:
@@ -36,7 +38,8 @@ def model_inputs(history, n_input, shifts=None, up_axis=1, unit_to_mm=10.0):
     if h < need:
         raise HistoryError(f"history too short: the model needs {need} frames at the model "
                            f"rate, got {h}")
-    frame = model_frame_from_yup(history[:, -1], up_axis, unit_to_mm)
+    frame = (model_frame_from_yup(history[:, -1], up_axis, unit_to_mm) if reframe
+             else identity_frame(b, up_axis, unit_to_mm))
     w1 = frame.yup_to_model(history[:, h - n_input:])
     if shifts is None:
         return flatten(w1), frame
