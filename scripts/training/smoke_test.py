@@ -1,13 +1,18 @@
 """CI smoke test of the training pipeline: a few steps on two clips, ONNX export, parity.
 
-  python scripts/training/smoke_test.py [--data ../shared/data/mocap]
+  python scripts/training/smoke_test.py [--data ../shared/data/mocap] [--skeleton JSON]
 
 Trains tiny HistRep and DeFT-Net models for a few iterations on one training and one
 validation clip, exports both to ONNX (train.py fails when the onnxruntime output differs
-from PyTorch by 1e-3 mm or more), then runs them through the add-on's Predictor. Exits
-non-zero on any failure.
+from PyTorch by 1e-3 mm or more), then runs them through the add-on's Predictor. Then the
+same with ``--format h36m`` on files it writes in the Human3.6M exp-map layout (S11 train,
+S1 validation, S5 test, with an anchor CSV), and scripts/evaluate.py --format h36m on the
+exported 22-joint models, which must report the paper's 32-joint metric. Exits non-zero on
+any failure.
 """
 import argparse
+import importlib.util
+import json
 import os
 import sys
 import tempfile
@@ -24,26 +29,103 @@ TRAIN = "bandai_namco/dataset-2_walk_normal_001.bvh"
 VAL = "bandai_namco/dataset-2_walk_exhausted_001.bvh"
 
 
+SHARED = os.path.join(os.path.dirname(ROOT), "shared", "data")
+TINY = ["--epochs", "2", "--max-steps", "4", "--d-model", "32", "--num-stage", "1",
+        "--threads", "2"]
+
+
+def write_h36m(root, subjects, rows=1400, period=55):
+    """Smooth periodic exp-map files (50 Hz) for ``subjects``, walking 1 and 2, and an
+    anchor CSV in the authors' layout (an anchor every ``period`` raw frames)."""
+    t = np.arange(rows) / 50.0
+    lines = ["File,Period,mp4,mp4,Start Frame"]
+    for i, subj in enumerate(subjects):
+        os.makedirs(os.path.join(root, subj), exist_ok=True)
+        for sub in (1, 2):
+            rng = np.random.default_rng(10 * i + sub)
+            x = np.zeros((rows, 99))
+            x[:, :3] = rng.normal(scale=100.0, size=3)
+            x[:, 3:] = 0.3 * np.sin(2 * np.pi * t[:, None] * 50.0 / period
+                                    + rng.uniform(0, 6, 96))
+            np.savetxt(os.path.join(root, subj, f"walking_{sub}.txt"), x, delimiter=",",
+                       fmt="%.6f")
+            frames = ",".join(str(k) for k in range(0, rows, period))
+            lines.append(f"walking{sub}_s{subj[1:]}.txt,{period},a.mp4,b.mp4,{frames}")
+    path = os.path.join(root, "anchors.csv")
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write("\n".join(lines) + "\n")
+    return path
+
+
+def h36m_checks(skeleton):
+    """Train both models on written H3.6M files, evaluate them with the paper's metric."""
+    from deftnet_addon.core.predict import Predictor, PredictError
+    root = tempfile.mkdtemp(prefix="deftnet_smoke_h36m_")
+    anchors = write_h36m(root, ["S11", "S1", "S5"])
+    out = os.path.join(root, "models")
+    for model in ("histrep", "deftnet"):
+        s = train.main(["--model", model, "--format", "h36m", "--data", root, "--out", out,
+                        "--anchors", anchors, "--skeleton", skeleton] + TINY)
+        assert s["onnx_parity_max_abs_mm"] < 1e-3 and s["in_features"] % 66 == 0, s
+        assert s["train_clips"] == 2 and s["val_clips"] == 2, s        # S11 / S1 (C.3)
+    with open(os.path.join(out, "models.json"), encoding="utf-8") as fh:
+        cfg = json.load(fh)
+    assert cfg["skeleton"] == "h36m22" and len(cfg["joints"]) == 22, cfg["joints"]
+    assert cfg["split"]["test"] == ["S5"] and cfg["split"]["validation"] == ["S1"]
+    pred = Predictor(out, threads=1)
+    try:
+        pred.predict(np.zeros((60, 22, 3)), 25.0, "histrep")
+        raise AssertionError("the armature path accepted an H3.6M model")
+    except PredictError as exc:
+        assert "h36m22" in str(exc)
+    spec = importlib.util.spec_from_file_location(
+        "deftnet_evaluate", os.path.join(ROOT, "scripts", "evaluate.py"))
+    evaluate = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(evaluate)
+    report = evaluate.main(["--data", root, "--format", "h36m", "--model-dir", out,
+                            "--anchors", anchors, "--skeleton", skeleton, "--both",
+                            "--threads", "1"])
+    for variant, rep in report.items():
+        assert rep["skeleton"] == "h36m22" and "32-joint" in rep["metric"], rep["metric"]
+        assert "32-joint metric" in rep["protocol"] and "NOT" not in rep["metric"]
+        assert 200 <= rep["windows"] <= 256 and "mpjpe_root_relative_mm" not in rep
+        for m, v in rep["mpjpe_mm"].items():
+            assert len(v) == 25 and np.isfinite(v).all(), (variant, m)
+        assert set(rep["mpjpe_mm_per_action"]) == {"walking"}
+    return report
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--data", default=os.path.join(os.path.dirname(ROOT), "shared", "data", "mocap"))
+    ap.add_argument("--data", default=os.path.join(SHARED, "mocap"))
+    ap.add_argument("--skeleton", default=os.path.join(SHARED, "h36m_skeleton.json"))
     args = ap.parse_args()
+    failures, passed = 0, 0
+    if os.path.isfile(args.skeleton):
+        try:
+            h36m_checks(args.skeleton)
+            passed += 1
+            print("ok: --format h36m training, export and the 32-joint evaluation")
+        except Exception:                                          # noqa: BLE001
+            traceback.print_exc()
+            print("FAIL: --format h36m training/evaluation")
+            failures += 1
+    else:
+        print(f"SKIP: h36m_skeleton.json not found at {args.skeleton} (pass --skeleton)")
     if not os.path.isdir(args.data):
         # the same rule as the Blender suite's real-mocap tests: no shared data, no run
         print(f"SKIP: shared mocap folder not found at {args.data} (pass --data DIR)")
-        return 0
+        print(f"{passed} passed, {failures} failed")
+        return 1 if failures else 0
     for rel in (TRAIN, VAL):
         if not os.path.isfile(os.path.join(args.data, rel)):
             print(f"FAIL: missing data file {os.path.join(args.data, rel)}")
             return 1
     out = tempfile.mkdtemp(prefix="deftnet_smoke_")
-    failures, passed = 0, 0
     for model in ("histrep", "deftnet"):
         try:
             s = train.main(["--model", model, "--data", args.data, "--out", out,
-                            "--train-files", TRAIN, "--val-files", VAL, "--epochs", "2",
-                            "--max-steps", "4", "--d-model", "32", "--num-stage", "1",
-                            "--threads", "2"])
+                            "--train-files", TRAIN, "--val-files", VAL] + TINY)
             assert s["onnx_parity_max_abs_mm"] < 1e-3
             passed += 1
             print(f"ok: {model} trained {s['epochs_run']} epoch(s), parity "

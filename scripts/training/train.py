@@ -1,7 +1,16 @@
-"""Train HistRep or DeFT-Net on BVH mocap, keep the best validation checkpoint, export ONNX.
+"""Train HistRep or DeFT-Net on BVH mocap or Human3.6M, keep the best validation checkpoint,
+export ONNX.
 
   python scripts/training/train.py --model histrep --data ../shared/data/mocap --out DIR
   python scripts/training/train.py --model deftnet --data ../shared/data/mocap --out DIR
+  python scripts/training/train.py --model deftnet --format h36m --data H36M_ROOT --out DIR
+        [--anchors CSV] [--actions walking,walkingtogether | --actions all]
+
+``--format h36m`` trains on the paper's 22 joints of the exponential-map files
+(S*/<action>_<subact>.txt, rows 0, 2, 4, ... at 25 fps), split by subject (method.md C.3 for
+walking+walkingtogether, the default; A.6 otherwise), re-timed for DeFT-Net on the anchor
+CSV or detected contacts; validation is the paper's 32-joint metric, and DIR/models.json
+says "skeleton": "h36m22" so that evaluate.py --format h36m scores it the paper's way.
 
 HistRep trains on the original motion, DeFT-Net on motion re-timed on detected contacts
 (the paper's configurations (a) and (c)). Defaults are the reduced CPU schedule of the model
@@ -29,7 +38,9 @@ from datasets import ROOT                             # noqa: E402
 from export_onnx import export, parity                # noqa: E402
 from models import AttModel, count_parameters, dual_window_state  # noqa: E402
 
-from deftnet_addon.core.config import load_config     # noqa: E402
+from deftnet_addon.core import h36m, h36m_layout      # noqa: E402
+from deftnet_addon.core.anchors import read_anchors  # noqa: E402
+from deftnet_addon.core.config import load_config, skeleton_of  # noqa: E402
 
 REDUCED = {"d_model": 64, "num_stage": 4, "epochs": 30, "stride": 1, "batch": 32}
 PAPER = {"d_model": 256, "num_stage": 12, "epochs": 50, "stride": 1, "batch": 32}
@@ -39,7 +50,14 @@ GAMMA_END = {"histrep": 0.1, "deftnet": 0.2}          # lr_final / lr_0 (method.
 def parse(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--model", choices=("histrep", "deftnet"), required=True)
-    ap.add_argument("--data", required=True, help="folder of BVH files (searched recursively)")
+    ap.add_argument("--data", required=True,
+                    help="folder of BVH files (searched recursively) or the H3.6M root")
+    ap.add_argument("--format", choices=("bvh", "h36m"), default="bvh")
+    ap.add_argument("--anchors", help="h36m: the authors' anchor CSV (else contacts are detected)")
+    ap.add_argument("--skeleton", help="h36m: h36m_skeleton.json (default: beside --data, or "
+                                       "the shared data folder)")
+    ap.add_argument("--actions", default=",".join(h36m.DEFT_ACTIONS),
+                    help="h36m: comma list, or 'all' for the 15 actions")
     ap.add_argument("--out", required=True)
     ap.add_argument("--paper", action="store_true", help="method.md's full configuration")
     for k in REDUCED:
@@ -76,7 +94,9 @@ def loss_fn(pred, target, joints):
 
 
 def evaluate(model, data, cfg, joints, batch=256):
-    """Validation MPJPE (mm) over the T future frames and all joints."""
+    """Validation MPJPE (mm) over the T future frames and all joints; for H3.6M models the
+    paper's 32-joint metric (the 22 joint errors weighted by :func:`h36m_layout.weights32`)."""
+    weights = h36m_layout.weights32() if skeleton_of(cfg) == h36m_layout.SKELETON else None
     model.eval()
     m = cfg["kernel_size"]
     errs = []
@@ -85,7 +105,8 @@ def evaluate(model, data, cfg, joints, batch=256):
             x = torch.from_numpy(data["inputs"][i:i + batch])
             y = torch.from_numpy(data["targets"][i:i + batch][:, m:])
             p = model(x)[:, m:, :3 * joints].reshape(y.shape)
-            errs.append(torch.linalg.norm(p - y, dim=-1).mean(dim=(1, 2)).numpy())
+            e = torch.linalg.norm(p - y, dim=-1).numpy()
+            errs.append(e.mean(axis=(1, 2)) if weights is None else (e @ weights).mean(axis=1))
     model.train()
     return float(np.concatenate(errs).mean())
 
@@ -100,6 +121,20 @@ def main(argv=None):
     seed_all(args.seed)
     os.makedirs(args.out, exist_ok=True)
     cfg = load_config()
+    load = datasets.load_clips
+    if args.format == "h36m":
+        actions = h36m.ACTIONS if args.actions == "all" else args.actions.split(",")
+        cfg = datasets.h36m_config(cfg, actions)
+        sk = h36m.load_skeleton(h36m.find_skeleton(args.data, args.skeleton, os.path.join(
+            os.path.dirname(ROOT), "shared", "data", "h36m_skeleton.json")))
+        anchors = read_anchors(args.anchors) if args.anchors else None
+
+        def load(data, split, part, retimed, files):
+            return datasets.load_h36m_clips(data, split, part, retimed, files, sk, anchors)
+    if (os.path.exists(os.path.join(args.out, "models.json"))
+            and skeleton_of(load_config(args.out)) != skeleton_of(cfg)):
+        raise SystemExit(f"{args.out} holds models of another skeleton than "
+                         f"{skeleton_of(cfg)}: use another --out")
     mcfg = cfg["models"][args.model]
     variant = args.variant or ("retimed" if args.model == "deftnet" else "original")
     joints = len(cfg["joints"])
@@ -108,7 +143,7 @@ def main(argv=None):
     def clips(part, files):
         return [clip for retimed in {"original": (False,), "retimed": (True,),
                                      "both": (False, True)}[variant]
-                for clip in datasets.load_clips(args.data, cfg["split"], part, retimed, files)]
+                for clip in load(args.data, cfg["split"], part, retimed, files)]
     train_clips, val_clips = clips("train", args.train_files), clips("validation", args.val_files)
     train = datasets.build_windows(train_clips, cfg, mcfg, stride=1)
     val = datasets.build_windows(val_clips, cfg, mcfg, stride=args.val_stride)
@@ -202,7 +237,7 @@ def main(argv=None):
                "val_clips": len(val_clips), "train_seconds": round(train_s, 1),
                "threads": args.threads, "onnx_parity_max_abs_mm": diff,
                "init": args.init, "start_epoch": args.start_epoch,
-               "torch": torch.__version__}
+               "data_format": args.format, "torch": torch.__version__}
     out_cfg_path = os.path.join(args.out, "models.json")
     out_cfg = load_config(args.out) if os.path.exists(out_cfg_path) else copy.deepcopy(cfg)
     out_cfg.pop("_dir", None)
