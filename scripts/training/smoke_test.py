@@ -4,7 +4,8 @@
 
 Trains tiny HistRep and DeFT-Net models for a few iterations on one training and one
 validation clip, exports both to ONNX (train.py fails when the onnxruntime output differs
-from PyTorch by 1e-3 mm or more), then runs them through the add-on's Predictor. Then the
+from PyTorch by 1e-3 mm or more), runs them through the add-on's Predictor and checks that
+a DeFT-Net widened from the HistRep checkpoint (``--init``) reproduces HistRep. Then the
 same with ``--format h36m`` on files it writes in the Human3.6M exp-map layout (S11 train,
 S1 validation, S5 test, with an anchor CSV), and scripts/evaluate.py --format h36m on the
 exported 22-joint models, which must report the paper's 32-joint metric. Exits non-zero on
@@ -92,7 +93,59 @@ def h36m_checks(skeleton):
         for m, v in rep["mpjpe_mm"].items():
             assert len(v) == 25 and np.isfinite(v).all(), (variant, m)
         assert set(rep["mpjpe_mm_per_action"]) == {"walking"}
-    return report
+    return "--format h36m training, export and the 32-joint evaluation"
+
+
+def check(label, fn):
+    """Run one check: print ``ok: <what fn returns>`` or ``FAIL: label`` with the traceback."""
+    try:
+        said = fn()
+    except Exception:                                              # noqa: BLE001
+        traceback.print_exc()
+        print(f"FAIL: {label}")
+        return False
+    print(f"ok: {said or label}")
+    return True
+
+
+def train_bvh(model, data, out):
+    s = train.main(["--model", model, "--data", data, "--out", out,
+                    "--train-files", TRAIN, "--val-files", VAL] + TINY)
+    assert s["onnx_parity_max_abs_mm"] < 1e-3
+    return f"{model} trained {s['epochs_run']} epoch(s), parity {s['onnx_parity_max_abs_mm']:.2e} mm"
+
+
+def widened_start(data, out):
+    """DeFT-Net started from the HistRep checkpoint reproduces HistRep, then trains."""
+    import torch
+    from models import AttModel, dual_window_state
+    state = torch.load(os.path.join(out, "histrep.pt"), weights_only=False)
+    hp = dict(d_model=state["hp"]["d_model"], num_stage=state["hp"]["num_stage"])
+    single, dual = AttModel(state["d_in"], **hp), AttModel(2 * state["d_in"], **hp)
+    single.load_state_dict(state["state_dict"])
+    dual.load_state_dict(dual_window_state(state["state_dict"], dual))
+    single.eval(), dual.eval()
+    x = torch.randn(4, 50, 2 * state["d_in"]) * 300.0
+    with torch.no_grad():
+        diff = float((dual(x)[..., :state["d_in"]] - single(x[..., :state["d_in"]])).abs().max())
+    assert diff < 1e-3, diff
+    s = train.main(["--model", "deftnet", "--data", data, "--out", os.path.join(out, "widened"),
+                    "--train-files", TRAIN, "--val-files", VAL,
+                    "--init", os.path.join(out, "histrep.pt")] + TINY)
+    assert s["onnx_parity_max_abs_mm"] < 1e-3
+    return f"DeFT-Net widened from HistRep matches it to {diff:.1e} mm and trains"
+
+
+def predictor_runs(data, out):
+    from deftnet_addon.core.bvh import read_bvh
+    from deftnet_addon.core.features import canonical_positions
+    from deftnet_addon.core.predict import Predictor
+    pred = Predictor(out, threads=1)
+    pos = canonical_positions(read_bvh(os.path.join(data, VAL)))
+    for model in ("histrep", "deftnet"):
+        p = pred.predict(pos, 30.0, model, up_axis=1, unit_to_mm=10.0)
+        assert p.positions.shape == (25, 19, 3) and np.isfinite(p.positions).all()
+    return "Predictor runs both exported models"
 
 
 def main():
@@ -100,58 +153,30 @@ def main():
     ap.add_argument("--data", default=os.path.join(SHARED, "mocap"))
     ap.add_argument("--skeleton", default=os.path.join(SHARED, "h36m_skeleton.json"))
     args = ap.parse_args()
-    failures, passed = 0, 0
+    results = []
     if os.path.isfile(args.skeleton):
-        try:
-            h36m_checks(args.skeleton)
-            passed += 1
-            print("ok: --format h36m training, export and the 32-joint evaluation")
-        except Exception:                                          # noqa: BLE001
-            traceback.print_exc()
-            print("FAIL: --format h36m training/evaluation")
-            failures += 1
+        results.append(check("--format h36m training/evaluation",
+                             lambda: h36m_checks(args.skeleton)))
     else:
         print(f"SKIP: h36m_skeleton.json not found at {args.skeleton} (pass --skeleton)")
     if not os.path.isdir(args.data):
         # the same rule as the Blender suite's real-mocap tests: no shared data, no run
         print(f"SKIP: shared mocap folder not found at {args.data} (pass --data DIR)")
-        print(f"{passed} passed, {failures} failed")
-        return 1 if failures else 0
-    for rel in (TRAIN, VAL):
-        if not os.path.isfile(os.path.join(args.data, rel)):
-            print(f"FAIL: missing data file {os.path.join(args.data, rel)}")
-            return 1
-    out = tempfile.mkdtemp(prefix="deftnet_smoke_")
-    for model in ("histrep", "deftnet"):
-        try:
-            s = train.main(["--model", model, "--data", args.data, "--out", out,
-                            "--train-files", TRAIN, "--val-files", VAL] + TINY)
-            assert s["onnx_parity_max_abs_mm"] < 1e-3
-            passed += 1
-            print(f"ok: {model} trained {s['epochs_run']} epoch(s), parity "
-                  f"{s['onnx_parity_max_abs_mm']:.2e} mm")
-        except Exception:                                          # noqa: BLE001
-            traceback.print_exc()
-            print(f"FAIL: {model} training/export")
-            failures += 1
-    if failures == 0:
-        try:
-            from deftnet_addon.core.bvh import read_bvh
-            from deftnet_addon.core.features import canonical_positions
-            from deftnet_addon.core.predict import Predictor
-            pred = Predictor(out, threads=1)
-            pos = canonical_positions(read_bvh(os.path.join(args.data, VAL)))
-            for model in ("histrep", "deftnet"):
-                p = pred.predict(pos, 30.0, model, up_axis=1, unit_to_mm=10.0)
-                assert p.positions.shape == (25, 19, 3) and np.isfinite(p.positions).all()
-            passed += 1
-            print("ok: Predictor runs both exported models")
-        except Exception:                                          # noqa: BLE001
-            traceback.print_exc()
-            print("FAIL: predictor on exported models")
-            failures += 1
-    print(f"{passed} passed, {failures} failed")
-    return 1 if failures else 0
+    else:
+        for rel in (TRAIN, VAL):
+            if not os.path.isfile(os.path.join(args.data, rel)):
+                print(f"FAIL: missing data file {os.path.join(args.data, rel)}")
+                return 1
+        out = tempfile.mkdtemp(prefix="deftnet_smoke_")
+        results += [check(f"{m} training/export", lambda m=m: train_bvh(m, args.data, out))
+                    for m in ("histrep", "deftnet")]
+        if all(results):
+            results.append(check("predictor on exported models",
+                                 lambda: predictor_runs(args.data, out)))
+            results.append(check("DeFT-Net widened from a HistRep checkpoint",
+                                 lambda: widened_start(args.data, out)))
+    print(f"{sum(results)} passed, {len(results) - sum(results)} failed")
+    return 0 if all(results) else 1
 
 
 if __name__ == "__main__":

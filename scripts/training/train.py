@@ -16,7 +16,10 @@ HistRep trains on the original motion, DeFT-Net on motion re-timed on detected c
 (the paper's configurations (a) and (c)). Defaults are the reduced CPU schedule of the model
 card; ``--paper`` restores method.md's configuration (d=256, 12 stages, 50 epochs, every
 window). ``--init CKPT --start-epoch E`` continues a stopped run from its checkpoint
-(fresh Adam state; the loaded weights' validation is the bar a new checkpoint must beat).
+(fresh Adam state; the loaded weights' validation is the bar a new checkpoint must beat);
+``--model deftnet --init HISTREP.pt`` starts DeFT-Net from a trained HistRep, widened to the
+dual window so that it begins exactly as HistRep (``models.dual_window_state``; the shipped
+DeFT-Net is trained this way). ``--variant both`` trains on original and re-timed motion.
 Writes DIR/<model>.pt, DIR/<model>.onnx, DIR/<model>_log.jsonl and DIR/models.json.
 """
 import argparse
