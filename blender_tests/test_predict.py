@@ -380,3 +380,18 @@ def test_evaluate_script_h36m_protocol_on_written_files(tmp_path, capsys):
     titles = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("**")]
     assert titles and all("19-canonical-joint" in t and "NOT the paper's 32-joint" in t
                           for t in titles), titles
+
+
+@needs_mocap
+def test_evaluate_refuses_clips_too_short_for_any_window(tmp_path):
+    """A 3.6 s clip has HistRep windows but none with DeFT-Net's longer history: a clear
+    error instead of an empty table."""
+    import shutil
+    shutil.copy(os.path.join(MOCAP, "cmu_cc", "003_01.bvh"), tmp_path / "short.bvh")
+    evaluate = _load_evaluate()
+    common = ["--data", str(tmp_path), "--format", "bvh", "--all-files", "--threads", "1"]
+    rep = evaluate.main(common + ["--models", "constant_velocity,histrep"])
+    assert rep["windows"] > 0 and len(rep["mpjpe_mm"]["histrep"]) == 25
+    with pytest.raises(SystemExit) as exc:
+        evaluate.main(common + ["--models", "histrep,deftnet"])
+    assert "no original window" in str(exc.value) and "drop deftnet" in str(exc.value)

@@ -310,6 +310,12 @@ def main(argv=None):
     for rt in variants:
         name = "retimed" if rt else "original"
         rep = reports[name] = run(args, cfg, predictor, rt)
+        if rep["windows"] == 0:
+            raise SystemExit(
+                f"error: no {name} window under {args.data} has the history and {args.frames} "
+                f"future frames that {', '.join(args.models)} need (HistRep: "
+                f"{cfg['input_frames']} frames at {cfg['fps']:g} fps; DeFT-Net: that plus one "
+                "gait cycle + offset); use longer clips, fewer --frames or drop deftnet")
         if rep["skeleton"] == h36m_layout.SKELETON:
             what = f"the paper's 32-joint MPJPE (mm), {args.subject}, 256 windows per action"
         elif args.format == "h36m":
