@@ -161,31 +161,9 @@ def build_armature(name, naming, scale=1.0, root=False, extra=0):
 # --------------------------------------------------------------------------------------
 # gait
 # --------------------------------------------------------------------------------------
-def rot_x(a):
-    a = np.asarray(a, float)
-    c, s = np.cos(a), np.sin(a)
-    m = np.zeros(a.shape + (3, 3))
-    m[..., 0, 0] = 1
-    m[..., 1, 1], m[..., 1, 2], m[..., 2, 1], m[..., 2, 2] = c, -s, s, c
-    return m
-
-
-def rot_y(a):
-    a = np.asarray(a, float)
-    c, s = np.cos(a), np.sin(a)
-    m = np.zeros(a.shape + (3, 3))
-    m[..., 1, 1] = 1
-    m[..., 0, 0], m[..., 0, 2], m[..., 2, 0], m[..., 2, 2] = c, s, -s, c
-    return m
-
-
-def rot_z(a):
-    a = np.asarray(a, float)
-    c, s = np.cos(a), np.sin(a)
-    m = np.zeros(a.shape + (3, 3))
-    m[..., 2, 2] = 1
-    m[..., 0, 0], m[..., 0, 1], m[..., 1, 0], m[..., 1, 1] = c, -s, s, c
-    return m
+def axis_rot(axis, a):
+    """(..., 3, 3) rotations by angles ``a`` (radians) about axis "x", "y" or "z"."""
+    return quat.to_matrix(quat.from_axis_angle(np.eye(3)["xyz".index(axis)], a))
 
 
 def extend(strikes, frames):
@@ -227,9 +205,9 @@ def foot_track(frames, strikes, plants, yaw_land, yaw_off, pitch, ankle_off, sta
     yaw = np.where(swing, yaw_off[k] + (yaw_land[nxt] - yaw_off[k]) * ease,
                    yaw_land[k] + (yaw_off[k] - yaw_land[k]) * (0.5 - 0.5 * np.cos(np.pi * st)))
     pit = np.where(swing, pitch[k] + (pitch[nxt] - pitch[k]) * ease, pitch[k])
-    rot = rot_z(yaw) @ rot_x(pit)
+    rot = axis_rot("z", yaw) @ axis_rot("x", pit)
     # the ankle during stance: above the planted ball (landing yaw), fixed even while pivoting
-    land_rot = rot_z(yaw_land) @ rot_x(pitch)
+    land_rot = axis_rot("z", yaw_land) @ axis_rot("x", pitch)
     ankle_plant = plants + np.einsum("kij,j->ki", land_rot, ankle_off)
     ankle = np.where(swing[:, None],
                      ankle_plant[k] + (ankle_plant[nxt] - ankle_plant[k]) * ease[:, None],
@@ -350,30 +328,30 @@ def solve_legs(pose, ankles, foot_rots, hip_z):
         pose.delta[f"thigh_{side}"] = aim(rest_dir, knee - hip)
         pose.delta[f"shin_{side}"] = aim(pose.rest[f"shin_{side}"][:3, 1], ankles[side] - knee)
         pose.delta[f"foot_{side}"] = foot_rots[side]
-        pose.delta[f"toe_{side}"] = rot_z(np.arctan2(foot_rots[side][:, 1, 0],
+        pose.delta[f"toe_{side}"] = axis_rot("z", np.arctan2(foot_rots[side][:, 1, 0],
                                                      foot_rots[side][:, 0, 0]))
 
 
 def upper_body(pose, ph_r, swing=0.35, twist=0.06):
     """Pelvis yaw/roll, counter-rotating spine, swinging arms, steady head."""
     w = 2 * np.pi * ph_r
-    pose.delta["hips"] = rot_z(twist * np.sin(w)) @ rot_y(0.03 * np.sin(w + 0.5 * np.pi))
-    pose.delta["spine"] = pose.delta["hips"] @ rot_z(-0.5 * twist * np.sin(w))
-    pose.delta["spine1"] = pose.delta["spine"] @ rot_z(-0.3 * twist * np.sin(w))
-    pose.delta["chest"] = rot_z(-0.4 * twist * np.sin(w)) @ rot_x(-0.05)
-    pose.delta["neck"] = rot_z(0.2 * twist * np.sin(w)) @ rot_x(0.03)
-    pose.delta["head"] = pose.delta["neck"] @ rot_x(0.02 * np.sin(2 * w))
+    pose.delta["hips"] = axis_rot("z", twist * np.sin(w)) @ axis_rot("y", 0.03 * np.sin(w + 0.5 * np.pi))
+    pose.delta["spine"] = pose.delta["hips"] @ axis_rot("z", -0.5 * twist * np.sin(w))
+    pose.delta["spine1"] = pose.delta["spine"] @ axis_rot("z", -0.3 * twist * np.sin(w))
+    pose.delta["chest"] = axis_rot("z", -0.4 * twist * np.sin(w)) @ axis_rot("x", -0.05)
+    pose.delta["neck"] = axis_rot("z", 0.2 * twist * np.sin(w)) @ axis_rot("x", 0.03)
+    pose.delta["head"] = pose.delta["neck"] @ axis_rot("x", 0.02 * np.sin(2 * w))
     for side, sign in (("L", -1.0), ("R", 1.0)):
         arm = sign * swing * np.cos(w)          # right arm back when the right heel strikes
         pose.delta[f"clavicle_{side}"] = pose.delta["chest"]
-        pose.delta[f"upper_arm_{side}"] = pose.delta["chest"] @ rot_x(arm) @ rot_y(-sign * 0.08)
+        pose.delta[f"upper_arm_{side}"] = pose.delta["chest"] @ axis_rot("x", arm) @ axis_rot("y", -sign * 0.08)
         bend = -0.25 - 0.15 * np.clip(-arm / swing, 0, 1)
-        pose.delta[f"forearm_{side}"] = pose.delta[f"upper_arm_{side}"] @ rot_x(bend)
-        pose.delta[f"hand_{side}"] = pose.delta[f"forearm_{side}"] @ rot_x(-0.1)
+        pose.delta[f"forearm_{side}"] = pose.delta[f"upper_arm_{side}"] @ axis_rot("x", bend)
+        pose.delta[f"hand_{side}"] = pose.delta[f"forearm_{side}"] @ axis_rot("x", -0.1)
     for j in pose.delta:
         if j.startswith("extra_"):
             parent_hand = "hand_L" if "_L_" in j else "hand_R"
-            pose.delta[j] = pose.delta[parent_hand] @ rot_x(0.3 + 0.1 * np.sin(w))
+            pose.delta[j] = pose.delta[parent_hand] @ axis_rot("x", 0.3 + 0.1 * np.sin(w))
 
 
 def walk(pose, frames, strikes_r, stride, lift=0.1, hip_height=None, sway=0.025):
@@ -462,7 +440,7 @@ def dance(pose, frames, strikes_r):
     hip_z = 0.9 * rest_z + 0.015 * rest_z * np.cos(2 * np.pi * u)
     pose.heads["hips"] = hips
     upper_body(pose, ph_r, swing=0.5, twist=0.12)
-    pose.delta["hips"] = pose.delta["hips"] @ rot_z(0.15 * np.sin(2 * np.pi * ph_r))
+    pose.delta["hips"] = pose.delta["hips"] @ axis_rot("z", 0.15 * np.sin(2 * np.pi * ph_r))
     solve_legs(pose, {"L": ankle_l, "R": ankle_r}, {"L": rot_l, "R": rot_r}, hip_z)
     return {"L": ankle_l, "R": ankle_r}
 

@@ -283,12 +283,15 @@ def collection(scene, create=True):
     return coll
 
 
+def _tagged_objects(scene, key):
+    """``{value of custom property key: object}`` in the ghost collection."""
+    coll = collection(scene, create=False)
+    return {} if coll is None else {o[key]: o for o in coll.objects if key in o}
+
+
 def ghost_objects(scene):
     """``{tag: object}`` of existing ghosts."""
-    coll = collection(scene, create=False)
-    if coll is None:
-        return {}
-    return {o[TAG]: o for o in coll.objects if TAG in o}
+    return _tagged_objects(scene, TAG)
 
 
 def _tag(row, offset):
@@ -327,10 +330,7 @@ def _remove_object(obj):
 
 def label_objects(scene):
     """``{row: text object}`` of the row labels shown above the furthest ghost."""
-    coll = collection(scene, create=False)
-    if coll is None:
-        return {}
-    return {o[LABEL_TAG]: o for o in coll.objects if LABEL_TAG in o}
+    return _tagged_objects(scene, LABEL_TAG)
 
 
 def _new_label(coll, row):
