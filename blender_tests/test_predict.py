@@ -395,3 +395,17 @@ def test_evaluate_refuses_clips_too_short_for_any_window(tmp_path):
     with pytest.raises(SystemExit) as exc:
         evaluate.main(common + ["--models", "histrep,deftnet"])
     assert "no original window" in str(exc.value) and "drop deftnet" in str(exc.value)
+
+
+def test_evaluate_bad_input_is_one_line_and_exit_1(tmp_path):
+    """Run as a batch script, a missing skeleton file is one error line, not a traceback."""
+    import subprocess
+    import sys
+    script = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                          "scripts", "evaluate.py")
+    run = subprocess.run([sys.executable, script, "--format", "h36m", "--data", str(tmp_path),
+                          "--skeleton", str(tmp_path / "missing.json"),
+                          "--models", "zero_velocity"], capture_output=True, text=True)
+    assert run.returncode == 1
+    assert run.stderr.strip().splitlines() == [
+        f"error: h36m_skeleton.json not found (tried {tmp_path / 'missing.json'})"]

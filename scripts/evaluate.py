@@ -340,4 +340,7 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except (OSError, ValueError) as exc:         # bad data, files or settings: one line
+        sys.exit(f"error: {exc}")

@@ -148,6 +148,10 @@ def main(argv=None):
                                      "both": (False, True)}[variant]
                 for clip in load(args.data, cfg["split"], part, retimed, files)]
     train_clips, val_clips = clips("train", args.train_files), clips("validation", args.val_files)
+    for part, found in (("train", train_clips), ("validation", val_clips)):
+        if not found:
+            raise SystemExit(f"error: no usable {part} clips under {args.data} (--format "
+                             f"{args.format}; that part of the split: {cfg['split'][part]})")
     train = datasets.build_windows(train_clips, cfg, mcfg, stride=1)
     val = datasets.build_windows(val_clips, cfg, mcfg, stride=args.val_stride)
     print(f"{args.model}: {len(train_clips)} train clips, {len(train['inputs'])} windows; "
@@ -251,4 +255,7 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except (OSError, ValueError) as exc:         # bad data, files or settings: one line
+        sys.exit(f"error: {exc}")
