@@ -101,7 +101,8 @@ def test_existing_markers_are_used_unless_detect(empty_scene, tmp_path):
     code, report, out = run_batch(tmp_path, src, "--output-dir", tmp_path / "out")
     assert code == 0, out
     assert report["results"][0]["contacts"] == marked
-    code, report, out = run_batch(tmp_path, src, "--output-dir", tmp_path / "out2", "--detect")
+    code, report, out = run_batch(tmp_path, src, "--output-dir", tmp_path / "out2", "--detect",
+                                  "--overwrite")                # the report of the first run
     assert code == 0, out
     detected = report["results"][0]["contacts"]
     assert len(detected) == len(info["contacts"])
@@ -136,7 +137,7 @@ def test_contacts_bpm_loop_in_place(empty_scene, tmp_path):
 def test_bvh_and_bad_inputs_do_not_stop_the_batch(empty_scene, tmp_path):
     broken_bvh = tmp_path / "broken.bvh"
     broken_bvh.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n")
-    broken_blend = tmp_path / "broken.blend"
+    broken_blend = tmp_path / "broken_file.blend"      # not "broken": one output per stem
     broken_blend.write_bytes(b"BLENDER-v402" + os.urandom(4000))
     empty = tmp_path / "empty"
     empty.mkdir()
@@ -158,7 +159,7 @@ def test_bvh_and_bad_inputs_do_not_stop_the_batch(empty_scene, tmp_path):
     assert len(bvh["contacts"]) >= 3 and bvh["output"] == str(tmp_path / "out" / f"{stem}.blend")
     errors = {os.path.basename(str(r["input"])): r["error"] for r in results if not r["ok"]}
     assert "not a readable .bvh file" in errors["broken.bvh"]
-    assert "not a readable .blend file" in errors["broken.blend"]
+    assert "not a readable .blend file" in errors["broken_file.blend"]
     assert "folder holds no .bvh or .blend files" in errors["empty"]
     assert "file not found" in errors["missing.bvh"]
     assert "no armature" in errors["no_armature.blend"]
@@ -166,6 +167,7 @@ def test_bvh_and_bad_inputs_do_not_stop_the_batch(empty_scene, tmp_path):
         if not r["ok"]:
             assert "\n" not in r["error"] and r["output"] is None
     assert not (tmp_path / "out" / "broken.blend").exists()
+    assert not (tmp_path / "out" / "broken_file.blend").exists()
     lines = [ln for ln in out.splitlines() if ln.startswith("[")]
     assert len(lines) == len(inputs)
     assert lines[0].startswith(f"[1/7] {os.path.basename(BVH)} ... ok (")
@@ -222,7 +224,8 @@ def test_bad_values_fail_the_input_with_one_clear_line(empty_scene, tmp_path, ar
 def test_bad_usage_exits_2(tmp_path, args):
     code, report, out = run_batch(tmp_path, *args, report=False)
     assert code == 2, out
-    assert "usage: batch_retime.py" in out
+    (line,) = out.splitlines()                               # one line, no usage dump
+    assert line.startswith("batch_retime.py: error: ") and line.endswith("(see --help)"), out
 
 
 def test_in_blender_run_uses_the_installed_extension(empty_scene, tmp_path, capsys):

@@ -408,4 +408,4 @@ def test_evaluate_bad_input_is_one_line_and_exit_1(tmp_path):
                           "--models", "zero_velocity"], capture_output=True, text=True)
     assert run.returncode == 1
     assert run.stderr.strip().splitlines() == [
-        f"error: h36m_skeleton.json not found (tried {tmp_path / 'missing.json'})"]
+        f"evaluate.py: error: h36m_skeleton.json not found (tried {tmp_path / 'missing.json'})"]

@@ -131,7 +131,7 @@ def test_script_renders_bvh_and_fails_cleanly(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert out.is_file() and (tmp_path / "grid.json").is_file()
     proc = _script(WALK, "--output", str(tmp_path / "missing" / "g.png"))
-    assert proc.returncode == 1 and "output folder does not exist" in proc.stderr
+    assert proc.returncode == 2 and "the folder of --output does not exist" in proc.stderr
     proc = _script(str(tmp_path / "nothing.bvh"), "--output", str(out))
     assert proc.returncode == 1 and "not found" in proc.stderr
     proc = _script(WALK, "--output", str(out), "--rows", "nonsense")

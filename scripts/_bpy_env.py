@@ -10,7 +10,7 @@ Every script in ``scripts/`` runs two ways:
 
 :func:`deftnet` returns the package: the *installed* extension when one is enabled in this
 Blender (``bl_ext.<repo>.deftnet``), otherwise ``deftnet_addon`` from this repository
-(neither registered nor its ``__init__`` run: the headless scripts only call the functions of
+(imported, not registered: the headless scripts only call the functions of
 ``core`` and ``blender.*``), with the bundled onnxruntime wheel made importable.
 """
 import importlib
@@ -91,12 +91,11 @@ def use_bundled_onnxruntime():
 
 
 def repository_package():
-    """``deftnet_addon`` from this repository, *without* running its ``__init__`` (which
-    imports the UI modules): only the submodules a script asks for are imported."""
+    """``deftnet_addon`` from this repository, not registered: only the submodules a script
+    asks for are imported."""
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    import _core_import
-    _core_import.ensure_core()
-    return sys.modules["deftnet_addon"]
+    import _repo  # noqa: F401
+    return importlib.import_module("deftnet_addon")
 
 
 def submodule(package, name):
@@ -106,6 +105,12 @@ def submodule(package, name):
 
 class InputError(Exception):
     """A bad input file or armature: reported in one line, the script goes on or exits 1."""
+
+
+def user_errors(package):
+    """The exception types a script reports in one line: InputError and the package's
+    ``DeftNetError`` (the installed extension's own class when that is the package used)."""
+    return (InputError, submodule(package, "core.errors").DeftNetError)
 
 
 def first_line(err):
@@ -120,6 +125,61 @@ def first_line(err):
         if not ln.startswith(("Traceback", "File ", "Error: Python:", "Location:", "^", "~")):
             return ln.removeprefix("Error: ")
     return lines[-1] if lines else type(err).__name__
+
+
+class _OutputKeptBack:
+    """Hold back what is written to the stdout and stderr file descriptors (Blender logs an
+    operator's Python traceback there itself) so that a failure can be said in one line;
+    :meth:`replay` writes it out after all (for a success, whose warnings matter)."""
+
+    def __enter__(self):
+        self._held = []
+        for fd, stream in ((1, sys.stdout), (2, sys.stderr)):
+            stream.flush()
+            file = tempfile.TemporaryFile(mode="w+b")
+            self._held.append((fd, stream, file, os.dup(fd)))
+            os.dup2(file.fileno(), fd)
+        return self
+
+    def __exit__(self, *exc):
+        for fd, stream, _file, saved in self._held:
+            stream.flush()
+            os.dup2(saved, fd)
+            os.close(saved)
+        return False
+
+    def replay(self):
+        """Write what was held back to where it was going."""
+        for _fd, stream, file, _saved in self._held:
+            file.seek(0)
+            stream.write(file.read().decode("utf-8", "replace"))
+            stream.flush()
+            file.close()
+
+
+def _check_bvh_motion(path):
+    """InputError for a BVH whose MOTION data Blender's importer would take silently but
+    wrongly: NaN or infinite values (they become rest poses), or fewer frames than the file
+    declares (a truncated file)."""
+    with open(path, "rb") as fh:
+        data = fh.read()
+    motion = data.find(b"MOTION")
+    if motion < 0:
+        return                                  # the importer says what is wrong
+    found = re.search(rb"(?i)(?<![\w.])[-+]?(nan|inf|infinity)(?![\w.])", data[motion:])
+    if found:
+        frame = data[motion:motion + found.start()].count(b"\n") - 2   # after Frames:, Frame Time:
+        raise InputError(f"the BVH has NaN or infinite values in frame {max(frame, 1)} of its "
+                         "MOTION data; fix or re-export the file")
+    lines = data[motion:].split(b"\n")
+    declared = re.match(rb"\s*Frames:\s*(\d+)", lines[1] if len(lines) > 1 else b"")
+    rows = [ln.split() for ln in lines[3:] if ln.strip()]
+    if declared and rows:
+        width = len(rows[0])
+        held = len(rows) - (len(rows[-1]) != width)
+        if held < int(declared.group(1)):
+            raise InputError(f"the BVH declares {int(declared.group(1))} frames but holds "
+                             f"only {held} (truncated?); re-export the file")
 
 
 def _ensure_bvh_importer(bpy):
@@ -137,20 +197,24 @@ def load_input(path):
         raise InputError(f"file not found: {path}")
     ext = os.path.splitext(path)[1].lower()
     if ext == ".blend":
-        try:
-            bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
+        try:                      # an untrusted file's scripts never run, whatever the preference
+            bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False,
+                                     use_scripts=False)
         except RuntimeError as err:
             raise InputError(f"not a readable .blend file ({first_line(err)})") from None
         return "blend"
     if ext == ".bvh":
+        _check_bvh_motion(path)
         bpy.ops.wm.read_homefile(use_empty=True)
         _ensure_bvh_importer(bpy)
         try:
-            result = bpy.ops.import_anim.bvh(filepath=os.path.abspath(path),
-                                             update_scene_fps=True, update_scene_duration=True)
+            with _OutputKeptBack() as kept:
+                result = bpy.ops.import_anim.bvh(filepath=os.path.abspath(path),
+                                                 update_scene_fps=True,
+                                                 update_scene_duration=True)
         except Exception as err:          # the importer raises whatever the parser hits
-            print(flush=True)             # it left its "parsing ..." line open
             raise InputError(f"not a readable .bvh file ({first_line(err)})") from None
+        kept.replay()                     # a successful import's warnings stay visible
         if result != {'FINISHED'}:
             raise InputError("not a readable .bvh file (the importer cancelled)")
         return "bvh"

@@ -28,7 +28,13 @@ Report (``--report FILE.json``): ``{"results": [{"input", "ok", "error", "armatu
 "output"}, ...]}``, one entry per armature (one per input when it fails before an armature
 is found); ``contacts`` are source frames, ``frames`` is the new action's [first, last] frame.
 Exit status: 0 when every input succeeded, 1 when any failed (the others are still done),
-2 on bad usage.
+2 on bad usage (one line on stderr).
+
+Nothing is lost: the run refuses (exit 2) when an output or the report would replace an
+input, when two inputs would write one output, and when an output or the report already
+exists (unless ``--overwrite``). Every .blend is saved under a temporary name in the output
+folder, read back and only then renamed (a full disk is a failure, never a broken file
+reported ok); .blend inputs are opened with their scripts disabled.
 """
 import argparse
 import json
@@ -38,7 +44,9 @@ import traceback
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _bpy_env  # noqa: E402
+import _cli  # noqa: E402
 
+PROG = "batch_retime.py"
 INPUT_EXTENSIONS = (".blend", ".bvh")
 
 
@@ -47,8 +55,8 @@ InputError = _bpy_env.InputError
 
 def _frames_list(text):
     try:
-        frames = [int(round(float(x))) for x in text.split(",") if x.strip()]
-    except ValueError:
+        frames = [int(round(_cli.finite_float(x))) for x in text.split(",") if x.strip()]
+    except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(f"expected frame numbers F1,F2,..., got {text!r}")
     if not frames:
         raise argparse.ArgumentTypeError("no contact frames given")
@@ -56,8 +64,8 @@ def _frames_list(text):
 
 
 def parse_args(argv):
-    parser = argparse.ArgumentParser(
-        prog="batch_retime.py",
+    parser = _cli.Parser(
+        prog=PROG,
         description="Retime walks/dances so every right-foot contact cycle lasts one period.")
     parser.add_argument("inputs", nargs="+", metavar="INPUT",
                         help=".blend or .bvh files, or folders holding them")
@@ -69,10 +77,10 @@ def parse_args(argv):
     contacts.add_argument("--contacts", type=_frames_list, metavar="F1,F2,...",
                           help="contact frames in source frames")
     period = parser.add_mutually_exclusive_group()
-    period.add_argument("--period", type=float, metavar="FRAMES",
+    period.add_argument("--period", type=_cli.finite_float, metavar="FRAMES",
                         help="frames per cycle (default: the median source cycle)")
-    period.add_argument("--bpm", type=float, metavar="BPM", help="music tempo")
-    parser.add_argument("--beats-per-cycle", type=float, default=None, metavar="N",
+    period.add_argument("--bpm", type=_cli.finite_float, metavar="BPM", help="music tempo")
+    parser.add_argument("--beats-per-cycle", type=_cli.finite_float, default=None, metavar="N",
                         help="beats per right-to-right cycle with --bpm (default 2)")
     parser.add_argument("--armature", metavar="NAME", help="only this armature")
     parser.add_argument("--foot", metavar="BONE", default="",
@@ -80,12 +88,60 @@ def parse_args(argv):
     parser.add_argument("--report", metavar="FILE.json", help="write the JSON report here")
     parser.add_argument("--in-place", action="store_true", help="remove the root's progress")
     parser.add_argument("--loop", action="store_true", help="make the result loop seamlessly")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace outputs (and the report) that already exist")
     args = parser.parse_args(argv)
     if args.beats_per_cycle is not None and args.bpm is None:
         parser.error("--beats-per-cycle needs --bpm")
     if args.beats_per_cycle is None:
         args.beats_per_cycle = 2.0
     return args
+
+
+def output_path(output_dir, path):
+    """The .blend an input is retimed into."""
+    return os.path.join(output_dir, os.path.splitext(os.path.basename(path))[0] + ".blend")
+
+
+def path_conflict(args, inputs):
+    """Why the run would lose or overwrite a file (one line), or None when it is safe."""
+    out_dir = args.output_dir
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        return f"--output-dir is a file, not a folder: {out_dir}"
+    files = [p for p, problem in inputs if problem is None]
+    outputs = {}
+    for path in files:
+        out = output_path(out_dir, path)
+        if _cli.same_file(out, path):
+            return f"the output {out} would overwrite its input; choose another --output-dir"
+        if out in outputs:
+            return (f"{outputs[out]} and {path} would both be written to {out}; "
+                    "retime them into different --output-dir folders")
+        if os.path.exists(out) and not args.overwrite:
+            return f"{out} already exists; pass --overwrite to replace it"
+        outputs[out] = path
+    if args.report:
+        if os.path.isdir(args.report):
+            return f"--report is a folder: {args.report}"
+        if any(_cli.same_file(args.report, p) for p in files + list(outputs)):
+            return f"--report {args.report} would overwrite an input or an output"
+        if os.path.exists(args.report) and not args.overwrite:
+            return f"the report {args.report} already exists; pass --overwrite to replace it"
+    return None
+
+
+def prepare_folders(args):
+    """Create the output (and report) folders; a one-line reason when they cannot be used."""
+    folders = [args.output_dir] + ([os.path.dirname(os.path.abspath(args.report))]
+                                   if args.report else [])
+    for folder in folders:
+        try:
+            os.makedirs(folder, exist_ok=True)
+        except OSError as exc:
+            return f"cannot create the folder {folder}: {exc.strerror or exc}"
+        if not os.access(folder, os.W_OK | os.X_OK):
+            return f"the folder {folder} is not writable"
+    return None
 
 
 def expand_inputs(inputs):
@@ -113,13 +169,11 @@ class Batch:
         self.pkg, self.where = _bpy_env.deftnet()
         mod = lambda name: _bpy_env.submodule(self.pkg, name)
         self.anim_io = mod("blender.anim_io")
+        self.files = mod("blender.files")
         self.markers = mod("blender.markers")
         self.pipeline = mod("blender.pipeline")
-        self.contacts_core = mod("core.contacts")
-        self.retime_core = mod("core.retime")
-        self.skeleton = mod("core.skeleton")
-        self.user_errors = (InputError, self.anim_io.AnimIOError, self.contacts_core.ContactError,
-                            self.retime_core.RetimeError, self.skeleton.MappingError)
+        self.output_files = mod("core.output_files")
+        self.user_errors = _bpy_env.user_errors(self.pkg)
 
     # ---- one armature ---------------------------------------------------------------
     def contacts_for(self, obj, action):
@@ -148,7 +202,8 @@ class Batch:
             mode, kw = "MEDIAN", {}
         new_action, slot, result = self.pipeline.retime(
             obj, action, mode, in_place=args.in_place, loop=args.loop, contacts=contacts, **kw)
-        action.use_fake_user = True            # keep the source in the saved file
+        if action.library is None:
+            action.use_fake_user = True        # keep the source in the saved file
         self.pipeline.show_result(obj, self.bpy.context.scene, new_action, slot, result, args.loop)
         entry.update(action=new_action.name, cycle_lengths=[float(x) for x in result.cycle_lengths],
                      period=float(result.period),
@@ -166,17 +221,40 @@ class Batch:
                 entry["ok"] = True
                 summary.append(f"{cycles} cycles, P={period:g}")
             except self.user_errors as err:
-                entry["error"] = str(err)
+                entry["error"] = _cli.one_line(err)
             entries.append(entry)
-        if any(e["ok"] for e in entries):
-            out = os.path.join(self.args.output_dir, os.path.splitext(os.path.basename(path))[0]
-                               + ".blend")
-            self.bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(out), copy=True,
-                                             compress=True)
+        done = [e for e in entries if e["ok"]]
+        if done:
+            out = output_path(self.args.output_dir, path)
+            try:
+                self.files.save_blend_copy(
+                    out, [e["source_action"] for e in done] + [e["action"] for e in done])
+            except self.output_files.OutputError as err:
+                for e in done:
+                    e.update(ok=False, error=str(err))
+                summary = []
             for e in entries:
                 if e["ok"]:
                     e["output"] = out
         return entries, summary
+
+    def write_report(self, path, results):
+        """Write the JSON report atomically and read it back."""
+        temporary = self.output_files.temporary_path(path)
+        text = json.dumps({"results": results}, indent=2) + "\n"
+        try:
+            with open(temporary, "w", encoding="utf-8") as fh:
+                fh.write(text)
+            with open(temporary, encoding="utf-8") as fh:
+                complete = fh.read() == text
+        except OSError as exc:
+            self.output_files.discard(temporary)
+            raise self.output_files.OutputError(
+                f"cannot write the report {path}: {exc.strerror or exc}") from None
+        if not complete:
+            self.output_files.discard(temporary)
+            raise self.output_files.OutputError(f"the report {path} did not write completely")
+        self.output_files.commit(temporary, path)
 
 
 def _entry(path):
@@ -191,10 +269,12 @@ def main(argv=None):
         sys.stdout.reconfigure(line_buffering=True)      # keep our lines in order with Blender's
     except (AttributeError, ValueError):
         pass
+    inputs = expand_inputs(args.inputs)
+    problem = path_conflict(args, inputs) or prepare_folders(args)
+    if problem:
+        return _cli.usage_error(PROG, problem)
     batch = Batch(args)
     print(f"deftnet batch_retime: using the {batch.where}", flush=True)
-    os.makedirs(args.output_dir, exist_ok=True)
-    inputs = expand_inputs(args.inputs)
     results = []
     for n, (path, problem) in enumerate(inputs, start=1):
         label = f"[{n}/{len(inputs)}] {os.path.basename(os.path.normpath(path)) or path}"
@@ -203,7 +283,7 @@ def main(argv=None):
                 raise InputError(problem)
             entries, summary = batch.run_input(path)
         except batch.user_errors as err:
-            entries, summary = [dict(_entry(path), error=str(err))], []
+            entries, summary = [dict(_entry(path), error=_cli.one_line(err))], []
         except Exception as err:                      # keep going; say what broke
             traceback.print_exc()
             entries, summary = [dict(_entry(path), error=f"{type(err).__name__}: {err}")], []
@@ -217,11 +297,10 @@ def main(argv=None):
             done = f" ({'; '.join(summary)} done)" if summary else ""
             print(f"{label} ... FAILED: {msgs}{done}", flush=True)
     if args.report:
-        folder = os.path.dirname(os.path.abspath(args.report))
-        os.makedirs(folder, exist_ok=True)
-        with open(args.report, "w") as fh:
-            json.dump({"results": results}, fh, indent=2)
-            fh.write("\n")
+        try:
+            batch.write_report(args.report, results)
+        except batch.output_files.OutputError as err:
+            return _cli.fail(PROG, err)
     ok = sum(e["ok"] for e in results)
     print(f"deftnet batch_retime: {ok} of {len(results)} retimed", flush=True)
     return 0 if results and all(e["ok"] for e in results) else 1

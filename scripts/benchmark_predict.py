@@ -16,14 +16,14 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import _core_import  # noqa: E402,F401
+import _repo  # noqa: E402
 
 from deftnet_addon.core.bvh import read_bvh                  # noqa: E402
 from deftnet_addon.core.features import canonical_positions, resample, world_to_yup_mm  # noqa: E402
 from deftnet_addon.core.predict import Predictor, onnxruntime_version  # noqa: E402
 from deftnet_addon.core.windows import model_inputs          # noqa: E402
 
-DEFAULT_BVH = os.path.join(os.path.dirname(_core_import.ROOT), "shared", "data", "mocap",
+DEFAULT_BVH = os.path.join(os.path.dirname(_repo.ROOT), "shared", "data", "mocap",
                            "bandai_namco", "dataset-2_walk_youthful_001.bvh")
 
 

@@ -26,7 +26,8 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import _core_import  # noqa: E402,F401
+import _cli  # noqa: E402
+import _repo  # noqa: E402
 
 from deftnet_addon.core import h36m, h36m_clips, h36m_layout, mocap  # noqa: E402
 from deftnet_addon.core.anchors import read_anchors               # noqa: E402
@@ -35,7 +36,7 @@ from deftnet_addon.core.metrics import mpjpe32_per_window, mpjpe_per_window  # n
 
 ALL_MODELS = ("zero_velocity", "constant_velocity", "histrep", "deftnet")
 TABLE_FRAMES = (1, 3, 5, 8, 9, 10, 15, 20, 25)       # the paper's Table 1 frames first
-SHARED_SKELETON = os.path.join(_core_import.ROOT, "..", "shared", "data", "h36m_skeleton.json")
+SHARED_SKELETON = os.path.join(_repo.ROOT, "..", "shared", "data", "h36m_skeleton.json")
 METRIC_19 = "mean Euclidean error over the 19 canonical joints (mm), hips trajectory included"
 NOT_PAPER = ("NOT the paper's 32-joint metric: these are 19-canonical-joint models, not "
              "Human3.6M 22-joint models (train them with train.py --format h36m)")
@@ -46,17 +47,19 @@ METRIC_32 = ("the paper's 32-joint MPJPE (mm, method.md D.1): the 22 predicted j
 
 
 def parse(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = _cli.Parser(prog="evaluate.py", description=__doc__,
+                     formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--data", required=True)
     ap.add_argument("--format", choices=("bvh", "h36m"), default="bvh")
     ap.add_argument("--retimed", action="store_true")
     ap.add_argument("--both", action="store_true", help="original and re-timed in one report")
     ap.add_argument("--models", default=",".join(ALL_MODELS))
-    ap.add_argument("--frames", type=int, default=25)
+    ap.add_argument("--frames", type=_cli.positive_int, default=25)
     ap.add_argument("--report")
     ap.add_argument("--plot")
     ap.add_argument("--model-dir", default=None)
-    ap.add_argument("--stride", type=int, default=1, help="bvh: frames between window ends")
+    ap.add_argument("--stride", type=_cli.positive_int, default=1,
+                    help="bvh: frames between window ends")
     ap.add_argument("--all-files", action="store_true", help="bvh: ignore the split")
     ap.add_argument("--part", default="test", choices=("test", "validation", "train"),
                     help="bvh: which part of the split to evaluate (default test)")
@@ -66,10 +69,12 @@ def parse(argv=None):
                     help="h36m: comma list (default: the actions an h36m22 model was trained "
                          "on, all 15 for canonical-joint models)")
     ap.add_argument("--subject", default="S5")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=_cli.positive_int, default=2)
     args = ap.parse_args(argv)
     args.models = [m.strip() for m in args.models.split(",") if m.strip()]
     bad = [m for m in args.models if m not in ALL_MODELS]
+    if not args.models:
+        ap.error("--models names no model; choose from " + ", ".join(ALL_MODELS))
     if bad:
         ap.error("unknown model(s) " + ", ".join(bad) + "; choose from " + ", ".join(ALL_MODELS))
     return args
@@ -340,7 +345,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
+    from deftnet_addon.core.errors import DeftNetError
     try:
         main()
-    except (OSError, ValueError) as exc:         # bad data, files or settings: one line
-        sys.exit(f"error: {exc}")
+    except (DeftNetError, OSError, ValueError) as exc:     # bad data, files or settings
+        sys.exit(_cli.fail("evaluate.py", exc))

@@ -16,9 +16,10 @@ cell nearest to each right-foot contact (action markers, else detected). Workben
 ``--layout FILE.json`` also writes ``{"size": [w, h], "rows", "frames", "start",
 "cells": [{"row", "col", "box": [x0, y0, x1, y1]}]}`` (pixels, top-left origin).
 Exit status: 0 on success, 1 when the grid cannot be made (the message says why), 2 on bad
-usage. The input file is never saved.
+usage; every error is one line on stderr. The input file is never saved (and a .blend input
+is opened with its scripts disabled); the PNG and the layout are written under temporary
+names, checked (the PNG is decoded) and renamed, so a failed write never leaves a broken file.
 """
-import argparse
 import json
 import os
 import sys
@@ -26,12 +27,14 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _bpy_env  # noqa: E402
+import _cli  # noqa: E402
 
+PROG = "render_grid.py"
 ROWS = ("original", "retimed", "ground_truth", "histrep", "deftnet")
 
 
 def parse_args(argv):
-    parser = argparse.ArgumentParser(prog="render_grid.py", description=__doc__.splitlines()[0])
+    parser = _cli.Parser(prog=PROG, description=__doc__.splitlines()[0])
     parser.add_argument("input", help=".blend or .bvh file")
     parser.add_argument("--output", required=True, help="PNG file to write")
     parser.add_argument("--rows", default="original,retimed",
@@ -48,14 +51,48 @@ def parse_args(argv):
     return args
 
 
+def path_conflict(args):
+    """Why the output paths cannot be used (one line), or None."""
+    if not args.output.lower().endswith(".png"):
+        return f"--output must be a .png file, got {args.output}"
+    for flag, path in (("--output", args.output), ("--layout", args.layout)):
+        if path and _cli.same_file(path, args.input):
+            return f"{flag} {path} would overwrite the input"
+        folder = os.path.dirname(os.path.abspath(path)) if path else None
+        if folder and not os.path.isdir(folder):
+            return f"the folder of {flag} does not exist: {folder}"
+        if path and os.path.isdir(path):
+            return f"{flag} is a folder: {path}"
+    if args.layout and _cli.same_file(args.layout, args.output):
+        return "--layout and --output name the same file"
+    return None
+
+
+def write_layout(output_files, path, result):
+    """Write the cell layout JSON atomically."""
+    text = json.dumps({"size": list(result.size), "rows": result.rows, "frames": result.frames,
+                       "start": result.start,
+                       "cells": [{"row": r, "col": c, "box": list(box)}
+                                 for (r, c), box in sorted(result.cells.items())]}, indent=1)
+    temporary = output_files.temporary_path(path)
+    try:
+        with open(temporary, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    except OSError as exc:
+        output_files.discard(temporary)
+        raise output_files.OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    output_files.commit(temporary, path)
+
+
 def main(argv=None):
     args = parse_args(_bpy_env.script_args() if argv is None else argv)
+    problem = path_conflict(args)
+    if problem:
+        return _cli.usage_error(PROG, problem)
     _bpy_env.start_bpy()
     pkg, where = _bpy_env.deftnet()
     render = _bpy_env.submodule(pkg, "blender.render")
-    errors = (_bpy_env.InputError, render.GridError, _bpy_env.submodule(pkg, "core.skeleton").MappingError,
-              _bpy_env.submodule(pkg, "blender.anim_io").AnimIOError,
-              _bpy_env.submodule(pkg, "blender.ghosts").GhostError)
+    output_files = _bpy_env.submodule(pkg, "core.output_files")
     print(f"render_grid: using {where}", flush=True)
     try:
         render.check_output(os.path.abspath(args.output))
@@ -65,19 +102,14 @@ def main(argv=None):
         result = render.render_grid(obj, obj.animation_data.action, args.output, rows=args.rows,
                                     frames=args.frames, start=args.start)
         total = time.perf_counter() - t
-    except errors as err:
-        print(f"render_grid: error: {err}", file=sys.stderr, flush=True)
-        return 1
+        if args.layout:
+            write_layout(output_files, args.layout, result)
+    except _bpy_env.user_errors(pkg) as err:
+        return _cli.fail(PROG, err)
     cells = len(result.rows) * len(result.frames)
     print(f"render_grid: {result.path}: {len(result.rows)} rows x {len(result.frames)} frames "
           f"({', '.join(result.rows)}; frames {', '.join(map(str, result.frames))}), "
           f"{total:.2f} s ({total / cells:.3f} s per cell)", flush=True)
-    if args.layout:
-        with open(args.layout, "w", encoding="utf-8") as fh:
-            json.dump({"size": list(result.size), "rows": result.rows, "frames": result.frames,
-                       "start": result.start,
-                       "cells": [{"row": r, "col": c, "box": list(box)}
-                                 for (r, c), box in sorted(result.cells.items())]}, fh, indent=1)
     return 0
 
 

@@ -8,7 +8,7 @@ source scripts/venv.sh
 python=$(venv_for 4.2)
 out=${1:-out}
 "$python" scripts/batch_retime.py sample_rigs/metarig_walk.blend --detect \
-    --output-dir "$out" --report "$out/report.json"
+    --output-dir "$out" --report "$out/report.json" --overwrite
 "$python" scripts/batch_retime.py sample_rigs/dance_step.blend --detect --bpm 128 \
-    --output-dir "$out/bpm128" --report "$out/bpm128/report.json"
+    --output-dir "$out/bpm128" --report "$out/bpm128/report.json" --overwrite
 echo "periodic actions written to $out/ (report: $out/report.json)"

@@ -12,7 +12,8 @@ import bpy
 import numpy as np
 
 from ..core import quaternions as quat
-from ..core.motion import Motion, joint_positions, transform_points
+from ..core.errors import DeftNetError
+from ..core.motion import Motion, check_finite, check_sampling, joint_positions, transform_points
 
 SLOTTED = bpy.app.version >= (4, 4, 0)
 _PATH = re.compile(r'^pose\.bones\["(.+)"\]\.(\w+)$')
@@ -20,7 +21,7 @@ _CHANNELS = {"location": 3, "rotation_quaternion": 4, "rotation_euler": 3,
              "rotation_axis_angle": 4, "scale": 3}
 
 
-class AnimIOError(ValueError):
+class AnimIOError(DeftNetError, ValueError):
     """An armature or action that cannot be read or written."""
 
 
@@ -64,6 +65,14 @@ def _fcurve_new(bag, data_path, index, group):
     fc = bag.fcurves.new(data_path, index=index)
     fc.group = bag.groups.get(group) or bag.groups.new(group)
     return fc
+
+
+def require_local(id_data, what):
+    """AnimIOError when ``id_data`` is linked from a library (read-only: edits to it would
+    not be saved); library overrides and local data pass."""
+    if id_data.library is not None:
+        raise AnimIOError(f"{what} {id_data.name!r} is linked from {id_data.library.filepath}; "
+                          "make it local or add a library override first")
 
 
 def assign_action(obj, action, slot=None):
@@ -134,6 +143,8 @@ def read_motion(obj, action=None, frame_range=None):
     if not curves:
         raise AnimIOError(f"action {action.name!r} has no keys for {obj.name!r}")
     first, last = frame_range or action_frame_range(action)
+    what = f"action {action.name!r}"
+    check_sampling(scene_fps(bpy.context.scene), last - first + 1, what)
     frames = np.arange(first, last + 1, dtype=np.float64)
     bones = _ordered_bones(obj)
     names = [b.name for b in bones]
@@ -154,6 +165,7 @@ def read_motion(obj, action=None, frame_range=None):
             continue
         values[prop][:, index[bone], fc.array_index] = sample_fcurve(fc, frames)
         animated.setdefault(bone, set()).add(prop)
+    check_finite({p: values[p] for b in animated.values() for p in b}, names, frames, what)
     rotations = np.empty((nf, nb, 4))
     for i, name in enumerate(names):
         mode = pose[name].rotation_mode

@@ -22,6 +22,7 @@ from ..core import preview
 from ..core.features import canonical_positions, resample, world_to_yup_mm
 from ..core.motion import transform_points
 from ..core.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS
+from ..core.errors import DeftNetError
 from . import anim_io, markers
 
 COLLECTION = "DeFT-Net Ghosts"
@@ -36,7 +37,7 @@ AUTO_BAKE_FRAMES = 1000                          # Show Ghosts bakes actions up 
 TOPOLOGY = preview.stick_topology(CANONICAL_PARENTS, SIDES)
 
 
-class GhostError(ValueError):
+class GhostError(DeftNetError, ValueError):
     """Ghosts that cannot be shown (no armature, no action, unmappable rig, no model)."""
 
 
@@ -179,7 +180,8 @@ class ActionData:
 
 
 _cache = {}
-_state = {"frame": None, "errors": {}, "messages": {}, "offsets": [], "unit": "mm"}
+_state = {"frame": None, "errors": {}, "messages": {}, "offsets": [], "unit": "mm",
+          "rendering": False}
 
 
 def data_key(obj, action):
@@ -505,13 +507,32 @@ def settings_changed(scene):
 
 
 # ---- handlers -------------------------------------------------------------------------------
+def _edits_are_safe(scene):
+    """Whether a frame handler may edit meshes now. A render started from the interface
+    reads scene data from another thread, so ghosts are left alone then unless the
+    interface is locked (Render > Lock Interface); in background mode the render runs
+    between the handlers, so editing is safe."""
+    return not _state.get("rendering") or bpy.app.background or scene.render.use_lock_interface
+
+
 @persistent
 def _on_frame_change(scene, depsgraph=None):
     try:
-        if scene.deftnet.ghosts.enabled:
-            update(scene)
-    except (ReferenceError, RuntimeError, AttributeError) as exc:   # never break playback
+        if scene.deftnet.ghosts.enabled and _edits_are_safe(scene):
+            update(scene)                              # never break playback: errors are shown
+    except (DeftNetError, ReferenceError, RuntimeError, AttributeError) as exc:
         _state.update(errors={}, messages={"all": f"ghosts not updated: {exc}"})
+
+
+@persistent
+def _on_render_start(*_args):
+    _state["rendering"] = True
+
+
+@persistent
+def _on_render_end(scene, *_args):
+    _state["rendering"] = False
+    _on_frame_change(scene)
 
 
 @persistent
@@ -546,6 +567,9 @@ HANDLERS = (
     ("undo_post", _on_undo_redo),
     ("redo_post", _on_undo_redo),
     ("depsgraph_update_post", _on_depsgraph_update),
+    ("render_init", _on_render_start),
+    ("render_complete", _on_render_end),
+    ("render_cancel", _on_render_end),
 )
 
 

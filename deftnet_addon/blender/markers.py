@@ -1,6 +1,8 @@
 """Right-foot contacts stored as pose markers on the action, so they travel with it."""
 import numpy as np
 
+from .anim_io import require_local
+
 CONTACT_PREFIX = "R_contact_"
 
 
@@ -16,6 +18,7 @@ def get_contacts(action):
 
 def set_contacts(action, frames):
     """Replace the contact markers of ``action`` with ``frames`` (deduplicated, in order)."""
+    require_local(action, "action")
     for marker in [m for m in action.pose_markers if is_contact(m)]:
         action.pose_markers.remove(marker)
     frames = sorted({int(f) for f in frames})

@@ -2,14 +2,9 @@
 import bpy
 
 from ..core.contacts import ContactError
-from ..core.retime import RetimeError
-from ..core.skeleton import MappingError
+from ..core.errors import DeftNetError
 from . import anim_io, ghosts, markers, pipeline, render
-from .anim_io import AnimIOError
 from .properties import PERIOD_MODE_ITEMS
-
-USER_ERRORS = (AnimIOError, ContactError, RetimeError, MappingError, ghosts.GhostError,
-               render.GridError)
 
 
 class _ArmatureActionOperator:
@@ -27,7 +22,7 @@ class _ArmatureActionOperator:
         try:
             obj, action = anim_io.armature_action(context.active_object)
             return self.run(context, obj, action)
-        except USER_ERRORS as err:
+        except DeftNetError as err:
             self.report({'ERROR'}, str(err))
             return {'CANCELLED'}
 

@@ -74,6 +74,7 @@ def retime(obj, action, period_mode="MEDIAN", period=None, bpm=None, beats_per_c
     Returns ``(new_action, slot, result)`` with ``result`` a :class:`core.retime.RetimeResult`.
     """
     report = progress or (lambda fraction: None)
+    anim_io.require_local(obj, "armature")
     contacts = markers.get_contacts(action) if contacts is None else np.asarray(contacts)
     first, last = anim_io.action_frame_range(action)
     core_contacts.validate_contacts(contacts, first, last)

@@ -19,8 +19,9 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from ..core import preview
+from ..core import output_files, preview
 from ..core import retime as core_retime
+from ..core.errors import DeftNetError
 from ..core.features import canonical_positions, heading_rotation, world_to_yup_mm
 from ..core.motion import transform_points
 from ..core.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS
@@ -39,7 +40,7 @@ FUTURE_STEPS = (1, 5, 10, 15, 20, 25)
 _J = {n: i for i, n in enumerate(CANONICAL_JOINTS)}
 
 
-class GridError(ValueError):
+class GridError(DeftNetError, ValueError):
     """A grid that cannot be rendered (bad rows or frames, history too short, bad path)."""
 
 
@@ -91,6 +92,8 @@ def check_output(path):
     """Raise GridError unless a PNG can be written at ``path``."""
     if not path:
         raise GridError("no output path given")
+    if not path.lower().endswith(".png"):
+        raise GridError(f"the output must be a .png file: {path}")
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
         raise GridError(f"output folder does not exist: {folder}")
@@ -285,8 +288,6 @@ def render_grid(obj, action, path, rows="ground_truth,histrep,deftnet", frames=N
     report = progress or (lambda f: None)
     rows = parse_rows(rows)
     path = os.path.abspath(bpy.path.abspath(path))
-    if not path.lower().endswith(".png"):
-        path += ".png"
     check_output(path)
     if action is None:
         obj, action = anim_io.armature_action(obj)
@@ -361,11 +362,8 @@ def render_grid(obj, action, path, rows="ground_truth,histrep,deftnet", frames=N
         cam.rotation_euler = (np.pi / 2, 0.0, 0.0)
         scene.collection.objects.link(cam)
         scene.camera = cam
-        _setup_render(scene, res_x, res_y, path)
-        bpy.ops.render.render(write_still=True, scene=scene.name)
+        _write_render(scene, res_x, res_y, path)
         seconds = time.perf_counter() - t0
-        if not os.path.isfile(path):
-            raise GridError(f"the render did not write {path}")
         report(1.0)
         boxes = {}
         for r in range(n_rows):
@@ -377,6 +375,22 @@ def render_grid(obj, action, path, rows="ground_truth,histrep,deftnet", frames=N
         return GridResult(path, rows, frames, (res_x, res_y), boxes, seconds, start)
     finally:
         _remove_scene(scene, keep_images)
+
+
+def _write_render(scene, res_x, res_y, path):
+    """Render ``scene`` to a temporary PNG beside ``path``, check it and rename it onto ``path``
+    (a full disk or a failed render never leaves a broken image under the final name)."""
+    output_files.remove_stale(path)
+    temporary = output_files.temporary_path(path)
+    _setup_render(scene, res_x, res_y, temporary)
+    try:
+        bpy.ops.render.render(write_still=True, scene=scene.name)
+        output_files.check_png(temporary, (res_x, res_y))
+    except (RuntimeError, output_files.OutputError) as exc:
+        output_files.discard(temporary)
+        raise GridError(f"the grid could not be written to {path} "
+                        f"({output_files.short_reason(exc)})") from None
+    output_files.commit(temporary, path)
 
 
 def _setup_render(scene, res_x, res_y, path):

@@ -16,10 +16,11 @@ Blender Euler order ``'XYZ'``: the letter order is reversed. End Sites are dropp
 import numpy as np
 
 from . import quaternions as quat
-from .motion import Motion
+from .motion import Motion, check_finite, check_sampling
+from .errors import DeftNetError
 
 
-class BVHError(ValueError):
+class BVHError(DeftNetError, ValueError):
     """A BVH file that cannot be parsed."""
 
 
@@ -87,14 +88,19 @@ def read_bvh(path):
             break
     if frames is None or frame_time is None or frame_time <= 0:
         raise BVHError(f"{path}: missing Frames / Frame Time")
+    fps = 1.0 / frame_time
+    if abs(fps - round(fps)) < 0.01:          # 0.016667 s -> 60 fps, 0.033333 s -> 30 fps
+        fps = float(round(fps))
+    check_sampling(fps, frames, path)
     n_chan = sum(len(c) for c in channels)
     data = np.array(" ".join(lines[body_start:body_start + frames]).split(), dtype=np.float64)
     if data.size != frames * n_chan:
         raise BVHError(f"{path}: expected {frames}x{n_chan} values, found {data.size}")
     data = data.reshape(frames, n_chan)
-    fps = 1.0 / frame_time
-    if abs(fps - round(fps)) < 0.01:          # 0.016667 s -> 60 fps, 0.033333 s -> 30 fps
-        fps = float(round(fps))
+    joint_of_column = np.repeat(np.arange(len(channels)), [len(c) for c in channels])
+    per_joint = np.zeros((frames, len(names), 1))
+    np.add.at(per_joint[:, :, 0], (slice(None), joint_of_column), data)
+    check_finite({"channel": per_joint}, names, np.arange(frames), path)
     return _to_motion(names, parents, offsets, channels, data, fps)
 
 

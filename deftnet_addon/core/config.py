@@ -2,12 +2,14 @@
 import json
 import os
 
+from .errors import DeftNetError
+
 MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
 CONFIG_NAME = "models.json"
 CANONICAL_SKELETON = "canonical19"
 
 
-class ModelConfigError(ValueError):
+class ModelConfigError(DeftNetError, ValueError):
     """A missing or unreadable model configuration."""
 
 

@@ -10,6 +10,8 @@ two points has to be planted.
 """
 import numpy as np
 
+from .errors import DeftNetError
+
 HEIGHT_TOLERANCE = 0.06      # fraction of leg length above the local floor
 SPEED_FRACTION = 0.22        # fraction of the clip's swing speed that counts as "stopped"
 MIN_STANCE_S = 0.06          # shortest stance that counts
@@ -18,7 +20,7 @@ MIN_SWING_TRAVEL = 0.12      # fraction of leg length the foot must travel durin
 FLOOR_WINDOW_S = 1.2         # window of the rolling floor estimate
 
 
-class ContactError(ValueError):
+class ContactError(DeftNetError, ValueError):
     """Contacts that cannot be used (too few, out of order, outside the action)."""
 
 

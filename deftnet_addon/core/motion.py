@@ -10,6 +10,38 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import quaternions as quat
+from .errors import DeftNetError
+
+MIN_FPS, MAX_FPS = 1.0, 1000.0      # frame rates a clip may have
+MAX_FRAMES = 200_000                # samples one clip may have (28 min at 120 fps)
+INFINITE = 1e30                     # a key this large is Blender's stored infinity (FLT_MAX)
+
+
+class MotionError(DeftNetError, ValueError):
+    """Motion that cannot be used: an absurd frame rate or length, NaN or infinite keys."""
+
+
+def check_sampling(fps: float, num_frames: int, what: str = "the clip") -> None:
+    """Raise MotionError unless ``fps`` and ``num_frames`` are within the supported bounds."""
+    if not MIN_FPS <= fps <= MAX_FPS:
+        raise MotionError(f"{what} has a frame rate of {fps:g} fps; "
+                          f"{MIN_FPS:g}-{MAX_FPS:g} fps are supported")
+    if num_frames > MAX_FRAMES:
+        raise MotionError(f"{what} has {num_frames} frames; at most {MAX_FRAMES} are supported")
+
+
+def check_finite(channels: dict, bone_names, frames, what: str = "the action") -> None:
+    """Raise MotionError naming the first bone, its channel and frames whose values are NaN
+    or infinite; ``channels`` maps a channel name to an (F, B, C) array. Magnitudes of
+    1e30 and more count as infinite: Blender stores an infinite key as the largest float."""
+    for channel, values in channels.items():
+        bad = ~(np.abs(values) < INFINITE).all(axis=2)
+        if bad.any():
+            bone = int(np.flatnonzero(bad.any(axis=0))[0])
+            at = np.asarray(frames)[bad[:, bone]]
+            shown = ", ".join(f"{f:g}" for f in at[:5]) + (", ..." if len(at) > 5 else "")
+            raise MotionError(f"{what} has NaN or infinite {channel} values on bone "
+                              f"{bone_names[bone]!r} at frame(s) {shown}")
 
 
 @dataclass

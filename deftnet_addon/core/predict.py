@@ -23,11 +23,12 @@ from .features import resample, world_to_yup_mm, yup_mm_to_world
 from .period import estimate_period, period_from_contacts
 from .skeleton import CANONICAL_JOINTS
 from .windows import HistoryError, model_inputs, required_history
+from .errors import DeftNetError
 
 __all__ = ["Predictor", "PredictError", "HistoryError", "Prediction", "onnxruntime_version"]
 
 
-class PredictError(RuntimeError):
+class PredictError(DeftNetError, RuntimeError):
     """A predictor that cannot run (missing runtime, missing or corrupt model, bad input)."""
 
 

@@ -13,11 +13,13 @@ import numpy as np
 
 from . import quaternions as quat
 from .contacts import ContactError, validate_contacts
+from .errors import DeftNetError
 
 PERIOD_MODES = ("MEDIAN", "FRAMES", "BPM")
+MAX_STRETCH = 10.0        # a period may be at most this many times the longest source cycle
 
 
-class RetimeError(ValueError):
+class RetimeError(DeftNetError, ValueError):
     """Retiming parameters that cannot work."""
 
 
@@ -58,6 +60,10 @@ def resolve_period(contacts, mode="MEDIAN", frames=None, bpm=None, beats_per_cyc
         raise RetimeError(f"unknown period mode {mode!r}; use one of {', '.join(PERIOD_MODES)}")
     if not period >= 2.0:
         raise RetimeError(f"period must be at least 2 frames, got {period:g}")
+    longest = float(np.max(np.diff(contacts))) if len(contacts) >= 2 else period
+    if not period <= MAX_STRETCH * longest:
+        raise RetimeError(f"period {period:g} frames would stretch the longest cycle "
+                          f"({longest:g} frames) more than {MAX_STRETCH:g}x")
     return period
 
 

@@ -7,6 +7,8 @@ user override on top.
 """
 import re
 
+from .errors import DeftNetError
+
 CANONICAL_JOINTS = (
     "hips", "spine", "chest", "neck", "head",
     "shoulder_l", "elbow_l", "wrist_l",
@@ -92,7 +94,7 @@ RIG_PROFILES = {
 }
 
 
-class MappingError(ValueError):
+class MappingError(DeftNetError, ValueError):
     """A rig whose bones cannot be mapped to the canonical joints."""
 
 

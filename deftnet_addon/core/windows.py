@@ -10,9 +10,10 @@ so it needs ``H >= N + shift``. The stacking happens here, outside the ONNX grap
 import numpy as np
 
 from .features import flatten, identity_frame, model_frame_from_yup
+from .errors import DeftNetError
 
 
-class HistoryError(ValueError):
+class HistoryError(DeftNetError, ValueError):
     """A history too short for the model (the message says how many frames it needs)."""
 
 

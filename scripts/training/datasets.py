@@ -14,7 +14,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from _core_import import ROOT                                  # noqa: E402,F401  (stubs the add-on package)
+from _repo import ROOT                                         # noqa: E402  (deftnet_addon importable)
 
 from deftnet_addon.core import h36m, h36m_clips, h36m_layout, mocap  # noqa: E402
 from deftnet_addon.core.config import CANONICAL_SKELETON, history_shift, skeleton_of  # noqa: E402

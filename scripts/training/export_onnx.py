@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from models import AttModel, FutureHead  # noqa: E402
+from models import AttModel, FutureHead, load_checkpoint  # noqa: E402
 
 
 def export(model, out_features, path, example, opset=17):
@@ -54,7 +54,7 @@ def main(argv=None):
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     cfg = load_config()
-    state = torch.load(args.checkpoint, weights_only=False)
+    state = load_checkpoint(args.checkpoint)
     hp = state["hp"]
     model = AttModel(state["d_in"], d_model=hp["d_model"], num_stage=hp["num_stage"],
                      kernel_size=cfg["kernel_size"], dct_n=cfg["dct_n"],
@@ -71,4 +71,7 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except (OSError, ValueError) as exc:         # a bad checkpoint or output path: one line
+        sys.exit(f"error: {exc}")

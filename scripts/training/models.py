@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-import _core_import  # noqa: E402,F401  (stubs the add-on package)
+import _repo  # noqa: E402,F401  (deftnet_addon importable)
 from deftnet_addon.core.dct import dct_matrix  # noqa: E402
 
 
@@ -151,3 +151,18 @@ def dual_window_state(single_state, dual_model):
 
 def count_parameters(model):
     return sum(p.numel() for p in model.parameters())
+
+
+def load_checkpoint(path):
+    """A checkpoint written by train.py, read with ``weights_only=True`` (no code in an
+    untrusted file can run); ValueError in one line when it is not one."""
+    import pickle
+    try:
+        state = torch.load(path, weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"{path} is not a readable DeFT-Net checkpoint ({first})") from None
+    if not isinstance(state, dict) or "state_dict" not in state:
+        raise ValueError(f"{path} is not a DeFT-Net checkpoint (no state_dict)")
+    return state
+

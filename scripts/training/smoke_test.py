@@ -118,8 +118,8 @@ def train_bvh(model, data, out):
 def widened_start(data, out):
     """DeFT-Net started from the HistRep checkpoint reproduces HistRep, then trains."""
     import torch
-    from models import AttModel, dual_window_state
-    state = torch.load(os.path.join(out, "histrep.pt"), weights_only=False)
+    from models import AttModel, dual_window_state, load_checkpoint
+    state = load_checkpoint(os.path.join(out, "histrep.pt"))
     hp = dict(d_model=state["hp"]["d_model"], num_stage=state["hp"]["num_stage"])
     single, dual = AttModel(state["d_in"], **hp), AttModel(2 * state["d_in"], **hp)
     single.load_state_dict(state["state_dict"])

@@ -39,7 +39,7 @@ sys.path.insert(0, HERE)
 import datasets                                       # noqa: E402
 from datasets import ROOT                             # noqa: E402
 from export_onnx import export, parity                # noqa: E402
-from models import AttModel, count_parameters, dual_window_state  # noqa: E402
+from models import AttModel, count_parameters, dual_window_state, load_checkpoint  # noqa: E402
 
 from deftnet_addon.core import h36m, h36m_layout      # noqa: E402
 from deftnet_addon.core.anchors import read_anchors  # noqa: E402
@@ -162,7 +162,7 @@ def main(argv=None):
                      kernel_size=cfg["kernel_size"], dct_n=cfg["dct_n"],
                      input_n=cfg["input_frames"], output_n=cfg["output_frames"])
     if args.init:
-        init = torch.load(args.init, weights_only=False)
+        init = load_checkpoint(args.init)
         if init["d_in"] == d_in:
             model.load_state_dict(init["state_dict"])
         elif 2 * init["d_in"] == d_in and mcfg.get("dual_window"):
@@ -226,7 +226,7 @@ def main(argv=None):
             break
     log.close()
     train_s = time.time() - t_train
-    state = torch.load(ckpt, weights_only=False)
+    state = load_checkpoint(ckpt)
     model.load_state_dict(state["state_dict"])
     model.eval()
     onnx_path = os.path.join(args.out, mcfg["file"])
