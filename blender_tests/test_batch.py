@@ -22,7 +22,7 @@ with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as _fh:
 BVH = os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_normal_001.bvh")
 needs_mocap = pytest.mark.skipif(not os.path.isfile(BVH), reason=f"shared mocap not found at {MOCAP}")
 FIELDS = {"input", "ok", "error", "armature", "source_action", "action", "fps", "contacts",
-          "cycle_lengths", "period", "frames", "output"}
+          "cycle_lengths", "period", "frames", "output", "contacts_file"}
 
 
 def run_batch(tmp_path, *args, report=True):
@@ -160,7 +160,7 @@ def test_bvh_and_bad_inputs_do_not_stop_the_batch(empty_scene, tmp_path):
     errors = {os.path.basename(str(r["input"])): r["error"] for r in results if not r["ok"]}
     assert "not a readable .bvh file" in errors["broken.bvh"]
     assert "not a readable .blend file" in errors["broken_file.blend"]
-    assert "folder holds no .bvh or .blend files" in errors["empty"]
+    assert "folder holds no .blend, .bvh, .fbx, .glb, .gltf files" in errors["empty"]
     assert "file not found" in errors["missing.bvh"]
     assert "no armature" in errors["no_armature.blend"]
     for r in results:

@@ -138,8 +138,12 @@ def hostile(tmp_path_factory):
     files["empty_blend"].write_bytes(b"")
     files["garbage_bvh"] = d / "garbage.bvh"
     files["garbage_bvh"].write_text("this is not a BVH file\n")
-    files["fbx"] = d / "walk.fbx"
+    files["fbx"] = d / "take.fbx"
     files["fbx"].write_bytes(b"Kaydara FBX Binary  \x00")
+    files["glb"] = d / "clip.glb"
+    files["glb"].write_bytes(b"glTF\x02\x00\x00\x00")
+    files["obj"] = d / "mesh.obj"
+    files["obj"].write_text("v 0 0 0\n")
     obj = _open_rig()
     activate(obj)
     bpy.ops.export_anim.bvh(filepath=str(d / "exported.bvh"), frame_start=1, frame_end=60)
@@ -206,7 +210,7 @@ def _usage(tmp, args, expect, script="batch_retime.py", guard=()):
 def test_output_dir_equal_to_the_input_folder_is_refused(tmp_path):
     src = tmp_path / "walk.blend"
     shutil.copy(RIG, src)
-    _usage(tmp_path, [src, "--output-dir", tmp_path], "would overwrite its input", guard=[src])
+    _usage(tmp_path, [src, "--output-dir", tmp_path], "would overwrite an input", guard=[src])
 
 
 def test_two_inputs_with_one_stem_in_a_folder_are_refused(tmp_path, hostile):
@@ -290,7 +294,9 @@ BAD_INPUTS = {
     "no_action": "no animated armature",
     "no_armature": "no armature in the file",
     "linked": "is linked from",
-    "fbx": "unsupported file type .fbx",
+    "fbx": "not a readable .fbx file",
+    "glb": "not a readable glTF file",
+    "obj": "unsupported file type .obj",
 }
 
 

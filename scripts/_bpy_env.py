@@ -16,7 +16,6 @@ Blender (``bl_ext.<repo>.deftnet``), otherwise ``deftnet_addon`` from this repos
 import importlib
 import importlib.util
 import os
-import re
 import sys
 import tempfile
 
@@ -104,134 +103,10 @@ def submodule(package, name):
 
 
 class InputError(Exception):
-    """A bad input file or armature: reported in one line, the script goes on or exits 1."""
+    """A bad input (a folder without motion files): reported in one line."""
 
 
 def user_errors(package):
     """The exception types a script reports in one line: InputError and the package's
     ``DeftNetError`` (the installed extension's own class when that is the package used)."""
     return (InputError, submodule(package, "core.errors").DeftNetError)
-
-
-def first_line(err):
-    """The message that matters in an operator error (the last ``XError: ...`` line of a
-    wrapped Python traceback, else the last line that is not traceback noise)."""
-    lines = [ln.strip() for ln in str(err).strip().splitlines() if ln.strip()]
-    for ln in reversed(lines):
-        if re.match(r"^[A-Za-z_.]*(Error|Exception|Warning)\b: ", ln) \
-                and not ln.startswith("Error: Python:"):
-            return ln.removeprefix("Error: ")
-    for ln in reversed(lines):
-        if not ln.startswith(("Traceback", "File ", "Error: Python:", "Location:", "^", "~")):
-            return ln.removeprefix("Error: ")
-    return lines[-1] if lines else type(err).__name__
-
-
-class _OutputKeptBack:
-    """Hold back what is written to the stdout and stderr file descriptors (Blender logs an
-    operator's Python traceback there itself) so that a failure can be said in one line;
-    :meth:`replay` writes it out after all (for a success, whose warnings matter)."""
-
-    def __enter__(self):
-        self._held = []
-        for fd, stream in ((1, sys.stdout), (2, sys.stderr)):
-            stream.flush()
-            file = tempfile.TemporaryFile(mode="w+b")
-            self._held.append((fd, stream, file, os.dup(fd)))
-            os.dup2(file.fileno(), fd)
-        return self
-
-    def __exit__(self, *exc):
-        for fd, stream, _file, saved in self._held:
-            stream.flush()
-            os.dup2(saved, fd)
-            os.close(saved)
-        return False
-
-    def replay(self):
-        """Write what was held back to where it was going."""
-        for _fd, stream, file, _saved in self._held:
-            file.seek(0)
-            stream.write(file.read().decode("utf-8", "replace"))
-            stream.flush()
-            file.close()
-
-
-def _check_bvh_motion(path):
-    """InputError for a BVH whose MOTION data Blender's importer would take silently but
-    wrongly: NaN or infinite values (they become rest poses), or fewer frames than the file
-    declares (a truncated file)."""
-    with open(path, "rb") as fh:
-        data = fh.read()
-    motion = data.find(b"MOTION")
-    if motion < 0:
-        return                                  # the importer says what is wrong
-    found = re.search(rb"(?i)(?<![\w.])[-+]?(nan|inf|infinity)(?![\w.])", data[motion:])
-    if found:
-        frame = data[motion:motion + found.start()].count(b"\n") - 2   # after Frames:, Frame Time:
-        raise InputError(f"the BVH has NaN or infinite values in frame {max(frame, 1)} of its "
-                         "MOTION data; fix or re-export the file")
-    lines = data[motion:].split(b"\n")
-    declared = re.match(rb"\s*Frames:\s*(\d+)", lines[1] if len(lines) > 1 else b"")
-    rows = [ln.split() for ln in lines[3:] if ln.strip()]
-    if declared and rows:
-        width = len(rows[0])
-        held = len(rows) - (len(rows[-1]) != width)
-        if held < int(declared.group(1)):
-            raise InputError(f"the BVH declares {int(declared.group(1))} frames but holds "
-                             f"only {held} (truncated?); re-export the file")
-
-
-def _ensure_bvh_importer(bpy):
-    if not hasattr(bpy.ops.import_anim, "bvh") or "io_anim_bvh" not in \
-            bpy.context.preferences.addons:
-        import addon_utils
-        addon_utils.enable("io_anim_bvh", default_set=True)
-
-
-def load_input(path):
-    """Open ``path`` as the current file: a .blend, or a .bvh through Blender's own importer
-    (scene frame rate from the file) into an empty file. Returns ``"blend"`` or ``"bvh"``."""
-    bpy = start_bpy()
-    if not os.path.isfile(path):
-        raise InputError(f"file not found: {path}")
-    ext = os.path.splitext(path)[1].lower()
-    if ext == ".blend":
-        try:                      # an untrusted file's scripts never run, whatever the preference
-            bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False,
-                                     use_scripts=False)
-        except RuntimeError as err:
-            raise InputError(f"not a readable .blend file ({first_line(err)})") from None
-        return "blend"
-    if ext == ".bvh":
-        _check_bvh_motion(path)
-        bpy.ops.wm.read_homefile(use_empty=True)
-        _ensure_bvh_importer(bpy)
-        try:
-            with _OutputKeptBack() as kept:
-                result = bpy.ops.import_anim.bvh(filepath=os.path.abspath(path),
-                                                 update_scene_fps=True,
-                                                 update_scene_duration=True)
-        except Exception as err:          # the importer raises whatever the parser hits
-            raise InputError(f"not a readable .bvh file ({first_line(err)})") from None
-        kept.replay()                     # a successful import's warnings stay visible
-        if result != {'FINISHED'}:
-            raise InputError("not a readable .bvh file (the importer cancelled)")
-        return "bvh"
-    raise InputError(f"unsupported file type {ext or '(none)'}; use .blend or .bvh")
-
-
-def animated_armatures(name=""):
-    """Armatures of the current file that have an action (only ``name`` when given)."""
-    bpy = start_bpy()
-    objs = [o for o in bpy.data.objects if o.type == 'ARMATURE']
-    if name:
-        objs = [o for o in objs if o.name == name]
-        if not objs:
-            raise InputError(f"no armature named {name!r}")
-    if not objs:
-        raise InputError("no armature in the file")
-    animated = [o for o in objs if o.animation_data and o.animation_data.action]
-    if not animated:
-        raise InputError("no animated armature (no action assigned)")
-    return animated

@@ -39,6 +39,7 @@ reported ok); .blend inputs are opened with their scripts disabled.
 import argparse
 import json
 import os
+import re
 import sys
 import traceback
 
@@ -47,7 +48,8 @@ import _bpy_env  # noqa: E402
 import _cli  # noqa: E402
 
 PROG = "batch_retime.py"
-INPUT_EXTENSIONS = (".blend", ".bvh")
+INPUT_EXTENSIONS = (".blend", ".bvh", ".fbx", ".glb", ".gltf")
+OUTPUT_FORMATS = ("blend", "fbx", "glb", "bvh")
 
 
 InputError = _bpy_env.InputError
@@ -83,6 +85,14 @@ def parse_args(argv):
     parser.add_argument("--beats-per-cycle", type=_cli.finite_float, default=None, metavar="N",
                         help="beats per right-to-right cycle with --bpm (default 2)")
     parser.add_argument("--armature", metavar="NAME", help="only this armature")
+    parser.add_argument("--action", metavar="NAME", default="",
+                        help="only this action (default: every action of each armature)")
+    parser.add_argument("--output-format", choices=OUTPUT_FORMATS, default="blend",
+                        help="blend (default: source and periodic actions in one .blend), "
+                             "fbx, glb or bvh (the periodic actions, plus a "
+                             "<stem>.contacts.json sidecar)")
+    parser.add_argument("--keep-source", action="store_true",
+                        help="fbx/glb: export the source actions beside the periodic ones")
     parser.add_argument("--foot", metavar="BONE", default="",
                         help="right foot bone (default: found by name)")
     parser.add_argument("--report", metavar="FILE.json", help="write the JSON report here")
@@ -93,14 +103,23 @@ def parse_args(argv):
     args = parser.parse_args(argv)
     if args.beats_per_cycle is not None and args.bpm is None:
         parser.error("--beats-per-cycle needs --bpm")
+    if args.keep_source and args.output_format not in ("fbx", "glb"):
+        parser.error("--keep-source needs --output-format fbx or glb")
     if args.beats_per_cycle is None:
         args.beats_per_cycle = 2.0
     return args
 
 
-def output_path(output_dir, path):
-    """The .blend an input is retimed into."""
-    return os.path.join(output_dir, os.path.splitext(os.path.basename(path))[0] + ".blend")
+def output_path(output_dir, path, fmt="blend", suffix=""):
+    """The file an input is retimed into (``suffix`` tells apart several BVH outputs)."""
+    stem = os.path.splitext(os.path.basename(path))[0]
+    return os.path.join(output_dir, f"{stem}{suffix}.{fmt}")
+
+
+def sidecar_path(output_dir, path):
+    """The contacts sidecar written beside a .fbx/.glb/.bvh output."""
+    stem = os.path.splitext(os.path.basename(path))[0]
+    return os.path.join(output_dir, f"{stem}.contacts.json")
 
 
 def path_conflict(args, inputs):
@@ -111,15 +130,18 @@ def path_conflict(args, inputs):
     files = [p for p, problem in inputs if problem is None]
     outputs = {}
     for path in files:
-        out = output_path(out_dir, path)
-        if _cli.same_file(out, path):
-            return f"the output {out} would overwrite its input; choose another --output-dir"
-        if out in outputs:
-            return (f"{outputs[out]} and {path} would both be written to {out}; "
-                    "retime them into different --output-dir folders")
-        if os.path.exists(out) and not args.overwrite:
-            return f"{out} already exists; pass --overwrite to replace it"
-        outputs[out] = path
+        planned = [output_path(out_dir, path, args.output_format)]
+        if args.output_format != "blend":
+            planned.append(sidecar_path(out_dir, path))
+        for out in planned:
+            if any(_cli.same_file(out, p) for p in files):
+                return f"the output {out} would overwrite an input; choose another --output-dir"
+            if out in outputs:
+                return (f"{outputs[out]} and {path} would both be written to {out}; "
+                        "retime them into different --output-dir folders")
+            if os.path.exists(out) and not args.overwrite:
+                return f"{out} already exists; pass --overwrite to replace it"
+            outputs[out] = path
     if args.report:
         if os.path.isdir(args.report):
             return f"--report is a folder: {args.report}"
@@ -153,7 +175,7 @@ def expand_inputs(inputs):
                            if f.lower().endswith(INPUT_EXTENSIONS)
                            and os.path.isfile(os.path.join(path, f)))
             if not files:
-                out.append((path, "folder holds no .bvh or .blend files"))
+                out.append((path, "folder holds no " + ", ".join(INPUT_EXTENSIONS) + " files"))
             out.extend((f, None) for f in files)
         else:
             out.append((path, None))
@@ -169,13 +191,14 @@ class Batch:
         self.pkg, self.where = _bpy_env.deftnet()
         mod = lambda name: _bpy_env.submodule(self.pkg, name)
         self.anim_io = mod("blender.anim_io")
+        self.exchange = mod("blender.exchange")
         self.files = mod("blender.files")
         self.markers = mod("blender.markers")
         self.pipeline = mod("blender.pipeline")
         self.output_files = mod("core.output_files")
         self.user_errors = _bpy_env.user_errors(self.pkg)
 
-    # ---- one armature ---------------------------------------------------------------
+    # ---- one action ---------------------------------------------------------------------
     def contacts_for(self, obj, action):
         args = self.args
         if args.contacts is not None:
@@ -187,9 +210,18 @@ class Batch:
         found = self.pipeline.detect(obj, action, args.foot)
         return [int(f) for f in found], "detected"
 
-    def retime_armature(self, obj, entry):
+    def actions_of(self, obj):
+        """The actions of ``obj`` to retime (every one, or ``--action``)."""
+        actions = self.anim_io.armature_actions(obj)
+        if self.args.action:
+            actions = [a for a in actions if a.name == self.args.action]
+            if not actions:
+                raise InputError(f"armature {obj.name!r} has no action named {self.args.action!r}")
+        return actions
+
+    def retime_action(self, obj, action, entry):
+        """Retime ``action`` of ``obj`` into a new action; fills ``entry``."""
         args = self.args
-        action = obj.animation_data.action
         entry.update(armature=obj.name, source_action=action.name,
                      fps=self.anim_io.scene_fps(self.bpy.context.scene))
         contacts, _how = self.contacts_for(obj, action)
@@ -204,63 +236,143 @@ class Batch:
             obj, action, mode, in_place=args.in_place, loop=args.loop, contacts=contacts, **kw)
         if action.library is None:
             action.use_fake_user = True        # keep the source in the saved file
-        self.pipeline.show_result(obj, self.bpy.context.scene, new_action, slot, result, args.loop)
         entry.update(action=new_action.name, cycle_lengths=[float(x) for x in result.cycle_lengths],
                      period=float(result.period),
                      frames=[int(result.motion.frames[0]), int(result.motion.frames[-1])])
-        return len(contacts) - 1, result.period
+        return new_action, slot, result
 
-    def run_input(self, path):
-        """Entries for one input file (raises InputError before any armature is found)."""
-        _bpy_env.load_input(path)
-        entries, summary = [], []
-        for obj in _bpy_env.animated_armatures(self.args.armature):
+    def retime_armature(self, path, obj):
+        """Entries and the results (obj, new action, slot, result) for every action of ``obj``."""
+        entries, made = [], []
+        try:
+            actions = self.actions_of(obj)
+        except InputError as err:
+            return [dict(_entry(path), armature=obj.name, error=str(err))], made
+        for action in actions:
             entry = _entry(path)
             try:
-                cycles, period = self.retime_armature(obj, entry)
+                made.append((obj,) + self.retime_action(obj, action, entry))
                 entry["ok"] = True
-                summary.append(f"{cycles} cycles, P={period:g}")
             except self.user_errors as err:
                 entry["error"] = _cli.one_line(err)
             entries.append(entry)
+        return entries, made
+
+    def run_input(self, path):
+        """Entries for one input file (raises a user error before any armature is found)."""
+        self.exchange.open_input(path)
+        entries, made = [], []
+        for obj in self.exchange.animated_armatures(self.args.armature):
+            more, results = self.retime_armature(path, obj)
+            entries += more
+            made += results
+        shown = set()
+        for obj, new_action, slot, result in made:          # each armature plays its first
+            if obj.name not in shown:
+                self.pipeline.show_result(obj, self.bpy.context.scene, new_action, slot, result,
+                                          self.args.loop)
+                shown.add(obj.name)
         done = [e for e in entries if e["ok"]]
         if done:
-            out = output_path(self.args.output_dir, path)
             try:
-                self.files.save_blend_copy(
-                    out, [e["source_action"] for e in done] + [e["action"] for e in done])
-            except self.output_files.OutputError as err:
+                self.write_outputs(path, done, made)
+            except self.user_errors as err:
                 for e in done:
-                    e.update(ok=False, error=str(err))
-                summary = []
-            for e in entries:
-                if e["ok"]:
-                    e["output"] = out
+                    e.update(ok=False, error=_cli.one_line(err), output=None, contacts_file=None)
+        summary = [f"{len(e['contacts']) - 1} cycles, P={e['period']:g}" for e in entries
+                   if e["ok"]]
         return entries, summary
 
-    def write_report(self, path, results):
-        """Write the JSON report atomically and read it back."""
-        temporary = self.output_files.temporary_path(path)
-        text = json.dumps({"results": results}, indent=2) + "\n"
+    # ---- outputs ------------------------------------------------------------------------
+    def write_outputs(self, path, done, made):
+        """Write the input's results in the chosen format (verified) and fill ``output``."""
+        fmt, out_dir = self.args.output_format, self.args.output_dir
+        if fmt == "blend":
+            out = output_path(out_dir, path)
+            self.files.save_blend_copy(
+                out, [e["source_action"] for e in done] + [e["action"] for e in done])
+            for e in done:
+                e["output"] = out
+            return
+        sidecar = sidecar_path(out_dir, path)
+        finals = self.planned_files(path, made)
+        text = self.contacts_json(path, made, finals)
+        names = [(obj.name, action.name) for obj, action, _slot, _result in made]
+        self.export_files(made, finals)                     # the open file is gone after this
+        self.output_files.write_text(sidecar, text)
+        for key, out in zip(names, finals):
+            entry = next(e for e in done if (e["armature"], e["action"]) == key)
+            entry.update(output=out, contacts_file=sidecar)
+
+    def planned_files(self, path, made):
+        """The output file of each result: one file, or one .bvh per action."""
+        fmt, out_dir = self.args.output_format, self.args.output_dir
+        if fmt != "bvh" or len(made) == 1:
+            return [output_path(out_dir, path, fmt)] * len(made)
+        return [output_path(out_dir, path, fmt, "." + _safe(f"{obj.name}.{action.name}"))
+                for obj, action, _slot, _result in made]
+
+    def export_files(self, made, finals):
+        """Export the periodic actions to ``finals`` under temporary names, read every file
+        back (this replaces the open file), then rename them."""
+        fmt = self.args.output_format
+        keep = [r[1] for r in made]
+        if self.args.keep_source:
+            keep += [self.bpy.data.actions[e] for e in {r[1]["deftnet_source"] for r in made}]
+        armatures = list({obj.name: obj for obj, *_ in made}.values())
+        lengths = {a.name: int(round(a.frame_range[1] - a.frame_range[0])) + 1 for a in keep}
+        if fmt == "bvh":
+            jobs = [(final, [obj], [action]) for final, (obj, action, _s, _r) in zip(finals, made)]
+        else:
+            self.exchange.keep_only_actions(keep)
+            jobs = [(finals[0], armatures, keep)]
+        jobs = [(final, [[b.name for b in o.data.bones] for o in objs], objs,
+                 [lengths[a.name] for a in actions], actions) for final, objs, actions in jobs]
+        written = []
         try:
-            with open(temporary, "w", encoding="utf-8") as fh:
-                fh.write(text)
-            with open(temporary, encoding="utf-8") as fh:
-                complete = fh.read() == text
-        except OSError as exc:
-            self.output_files.discard(temporary)
-            raise self.output_files.OutputError(
-                f"cannot write the report {path}: {exc.strerror or exc}") from None
-        if not complete:
-            self.output_files.discard(temporary)
-            raise self.output_files.OutputError(f"the report {path} did not write completely")
-        self.output_files.commit(temporary, path)
+            for final, _rigs, objs, _lengths, actions in jobs:
+                if final in written or (os.path.exists(final) and not self.args.overwrite):
+                    raise self.output_files.OutputError(
+                        f"{final} already exists; pass --overwrite to replace it")
+                self.output_files.remove_stale(final)
+                written.append(final)
+                self.exchange.export_motion(self.output_files.temporary_path(final), fmt, objs,
+                                            actions)
+            for final, rigs, _objs, counts, _actions in jobs:     # replaces the open file
+                self.exchange.check_written(self.output_files.temporary_path(final), rigs,
+                                            counts)
+        except self.user_errors:
+            for final in written:
+                self.output_files.discard(self.output_files.temporary_path(final))
+            raise
+        for final in written:
+            self.output_files.commit(self.output_files.temporary_path(final), final)
+
+    def contacts_json(self, path, made, finals):
+        """The sidecar: every periodic action's contacts as Blender frames and as seconds
+        from the clip's first frame (an engine's clip time: every exported clip starts at 0)."""
+        fps = self.anim_io.scene_fps(self.bpy.context.scene)
+        actions = [{"armature": obj.name, "action": action.name,
+                    "source_action": action["deftnet_source"], "file": os.path.basename(out),
+                    "period": float(result.period),
+                    "frames": [int(result.motion.frames[0]), int(result.motion.frames[-1])],
+                    "contacts": [{"frame": int(f),
+                                  "time_s": round((f - result.motion.frames[0]) / fps, 6)}
+                                 for f in result.contacts]}
+                   for (obj, action, _slot, result), out in zip(made, finals)]
+        return json.dumps({"input": path, "fps": fps, "format": self.args.output_format,
+                           "actions": actions}, indent=2) + "\n"
+
+
+def _safe(name):
+    """``name`` usable in a file name."""
+    return re.sub(r"[^\w.-]+", "_", name).strip("._") or "action"
 
 
 def _entry(path):
     return {"input": path, "ok": False, "error": None, "armature": None, "source_action": None,
             "action": None, "fps": None, "contacts": None, "cycle_lengths": None,
-            "period": None, "frames": None, "output": None}
+            "period": None, "frames": None, "output": None, "contacts_file": None}
 
 
 def main(argv=None):
@@ -298,7 +410,8 @@ def main(argv=None):
             print(f"{label} ... FAILED: {msgs}{done}", flush=True)
     if args.report:
         try:
-            batch.write_report(args.report, results)
+            batch.output_files.write_text(args.report,
+                                          json.dumps({"results": results}, indent=2) + "\n")
         except batch.output_files.OutputError as err:
             return _cli.fail(PROG, err)
     ok = sum(e["ok"] for e in results)

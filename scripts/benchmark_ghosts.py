@@ -47,8 +47,9 @@ def main(argv=None):
         module.register()
     render = _bpy_env.submodule(pkg, "blender.render")
     print(f"benchmark_ghosts: using {where}; input {args.input}")
-    _bpy_env.load_input(args.input)
-    obj = _bpy_env.animated_armatures()[0]
+    exchange = _bpy_env.submodule(pkg, "blender.exchange")
+    exchange.open_input(args.input)
+    obj = exchange.animated_armatures()[0]
     scene = bpy.context.scene
     if args.model_dir:
         predict = _bpy_env.submodule(pkg, "core.predict")

@@ -3,8 +3,8 @@
     blender --background --python scripts/render_grid.py -- INPUT --output FILE.png [options]
     python scripts/render_grid.py INPUT --output FILE.png [options]            (bpy wheel)
 
-INPUT is a .blend (its first animated armature, or ``--armature NAME``) or a .bvh (imported
-with Blender's own importer). Rows (``--rows``, comma-separated): ``original``, ``retimed``
+INPUT is a .blend (its first animated armature, or ``--armature NAME``), or a .bvh, .fbx,
+.glb or .gltf (imported with Blender's own importer). Rows (``--rows``, comma-separated): ``original``, ``retimed``
 (the action re-timed to its median contact cycle: the paper's Figure 2), ``ground_truth``,
 ``histrep``, ``deftnet`` (each model's 1-second forecast from the history that ends at
 ``--start``). Default rows: ``original,retimed``. Columns are ``--frames`` (``10,20,30`` or
@@ -35,7 +35,7 @@ ROWS = ("original", "retimed", "ground_truth", "histrep", "deftnet")
 
 def parse_args(argv):
     parser = _cli.Parser(prog=PROG, description=__doc__.splitlines()[0])
-    parser.add_argument("input", help=".blend or .bvh file")
+    parser.add_argument("input", help=".blend, .bvh, .fbx, .glb or .gltf file")
     parser.add_argument("--output", required=True, help="PNG file to write")
     parser.add_argument("--rows", default="original,retimed",
                         help="comma-separated rows from " + ", ".join(ROWS))
@@ -68,20 +68,12 @@ def path_conflict(args):
     return None
 
 
-def write_layout(output_files, path, result):
-    """Write the cell layout JSON atomically."""
-    text = json.dumps({"size": list(result.size), "rows": result.rows, "frames": result.frames,
+def layout_json(result):
+    """The cell layout of a rendered grid as JSON text."""
+    return json.dumps({"size": list(result.size), "rows": result.rows, "frames": result.frames,
                        "start": result.start,
                        "cells": [{"row": r, "col": c, "box": list(box)}
                                  for (r, c), box in sorted(result.cells.items())]}, indent=1)
-    temporary = output_files.temporary_path(path)
-    try:
-        with open(temporary, "w", encoding="utf-8") as fh:
-            fh.write(text)
-    except OSError as exc:
-        output_files.discard(temporary)
-        raise output_files.OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
-    output_files.commit(temporary, path)
 
 
 def main(argv=None):
@@ -93,17 +85,18 @@ def main(argv=None):
     pkg, where = _bpy_env.deftnet()
     render = _bpy_env.submodule(pkg, "blender.render")
     output_files = _bpy_env.submodule(pkg, "core.output_files")
+    exchange = _bpy_env.submodule(pkg, "blender.exchange")
     print(f"render_grid: using {where}", flush=True)
     try:
         render.check_output(os.path.abspath(args.output))
-        _bpy_env.load_input(args.input)
-        obj = _bpy_env.animated_armatures(args.armature)[0]
+        exchange.open_input(args.input)
+        obj = exchange.animated_armatures(args.armature)[0]
         t = time.perf_counter()
         result = render.render_grid(obj, obj.animation_data.action, args.output, rows=args.rows,
                                     frames=args.frames, start=args.start)
         total = time.perf_counter() - t
         if args.layout:
-            write_layout(output_files, args.layout, result)
+            output_files.write_text(args.layout, layout_json(result))
     except _bpy_env.user_errors(pkg) as err:
         return _cli.fail(PROG, err)
     cells = len(result.rows) * len(result.frames)

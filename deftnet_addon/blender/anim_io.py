@@ -129,6 +129,33 @@ def armature_action(obj):
     return obj, action
 
 
+def keys_bones(action, obj):
+    """True when ``action`` keys at least one bone of armature ``obj``."""
+    bones = obj.data.bones
+    for fc in action_fcurves(action, obj):
+        m = _PATH.match(fc.data_path)
+        if m and bpy.utils.unescape_identifier(m.group(1)) in bones:
+            return True
+    return False
+
+
+def armature_actions(obj):
+    """The actions of armature ``obj``: its active action, its NLA strips' actions (glTF
+    animations) and actions kept only by a fake user (FBX takes, a library of clips) that key
+    its bones; periodic actions this add-on wrote are left out."""
+    adt = obj.animation_data
+    candidates = [adt.action] if adt is not None else []
+    if adt is not None:
+        candidates += [s.action for t in adt.nla_tracks for s in t.strips]
+    candidates += [a for a in bpy.data.actions if a.users == int(a.use_fake_user)]
+    found = []
+    for action in candidates:
+        if action is not None and action not in found and "deftnet_source" not in action \
+                and keys_bones(action, obj):
+            found.append(action)
+    return found
+
+
 def read_motion(obj, action=None, frame_range=None):
     """Sample ``action`` (default: the active one) on ``obj`` into a Motion at every frame.
 

@@ -104,6 +104,20 @@ def read_bvh(path):
     return _to_motion(names, parents, offsets, channels, data, fps)
 
 
+def _channel_columns(chans, start):
+    """Data columns of one joint's channels starting at column ``start``: positions in
+    X, Y, Z order (None where absent), rotations as listed, and the rotations' axis letters."""
+    pos, rot, letters = [None] * 3, [], ""
+    for k, c in enumerate(chans):
+        axis = "XYZ".index(c[0].upper())
+        if c.lower().endswith("position"):
+            pos[axis] = start + k
+        elif c.lower().endswith("rotation"):
+            rot.append(start + k)
+            letters += c[0].upper()
+    return pos, rot, letters
+
+
 def _to_motion(names, parents, offsets, channels, data, fps):
     f, b = data.shape[0], len(names)
     heads = np.zeros((b, 3))
@@ -117,15 +131,8 @@ def _to_motion(names, parents, offsets, channels, data, fps):
     col = 0
     by_order = {}
     for j, chans in enumerate(channels):
-        pos_cols, rot_cols, letters = [None] * 3, [], ""
-        for c in chans:
-            axis = "XYZ".index(c[0].upper())
-            if c.lower().endswith("position"):
-                pos_cols[axis] = col
-            elif c.lower().endswith("rotation"):
-                rot_cols.append(col)
-                letters += c[0].upper()
-            col += 1
+        pos_cols, rot_cols, letters = _channel_columns(chans, col)
+        col += len(chans)
         for axis, c in enumerate(pos_cols):
             if c is not None:
                 # root: added to OFFSET; non-root: replaces OFFSET (basis = value - OFFSET)
@@ -145,3 +152,45 @@ def _to_motion(names, parents, offsets, channels, data, fps):
     return Motion(fps=float(fps), bone_names=list(names), parents=np.array(parents),
                   rest=rest, lengths=np.zeros(b), rotations=quat.make_continuous(rot),
                   locations=loc, scales=np.ones((f, b, 3)))
+
+
+def transform_bvh(text: str, linear, translation=(0.0, 0.0, 0.0)) -> str:
+    """The BVH ``text`` expressed in another space, channel layout and names kept.
+
+    linear: 3x3 rotation times a uniform scale; every OFFSET and position channel is
+    multiplied by it, the root's positions are also moved by ``translation``, and every
+    rotation is conjugated by its rotation part (so each joint keeps its motion).
+    """
+    linear = np.asarray(linear, dtype=np.float64)
+    scale = float(np.cbrt(abs(np.linalg.det(linear))))
+    turn = quat.from_matrix(linear / scale)
+    head, sep, body = text.partition("MOTION")
+    if not sep:
+        raise BVHError("no MOTION section")
+    names, parents, _, channels, _ = _parse_hierarchy((head + "MOTION").split())
+    out = []
+    for line in head.splitlines():
+        if line.strip().startswith("OFFSET"):
+            v = linear @ np.array(line.split()[1:4], dtype=np.float64)
+            line = f"{line[:len(line) - len(line.lstrip())]}OFFSET {v[0]:.6f} {v[1]:.6f} {v[2]:.6f}"
+        out.append(line)
+    lines = body.strip().splitlines()
+    data = np.array(" ".join(lines[2:]).split(), dtype=np.float64).reshape(len(lines) - 2, -1)
+    col = 0
+    for j, chans in enumerate(channels):
+        pos, rot, letters = _channel_columns(chans, col)
+        col += len(chans)
+        if any(c is not None for c in pos):
+            if None in pos:
+                raise BVHError(f"joint {names[j]} has only some position channels")
+            data[:, pos] = data[:, pos] @ linear.T + (np.asarray(translation) if parents[j] < 0
+                                                      else 0.0)
+        if len(rot) == 3:
+            order = letters[::-1]                         # Blender's order: applied first first
+            angles = np.zeros((len(data), 3))
+            angles[:, ["XYZ".index(a) for a in letters]] = np.radians(data[:, rot])
+            q = quat.multiply(quat.multiply(turn, quat.from_euler(angles, order)),
+                              quat.conjugate(turn))
+            data[:, rot] = np.degrees(quat.to_euler(q, order)[:, ["XYZ".index(a) for a in letters]])
+    rows = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in data)
+    return "\n".join(out) + "\nMOTION\n" + "\n".join(lines[:2]) + "\n" + rows + "\n"

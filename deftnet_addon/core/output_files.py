@@ -66,14 +66,22 @@ def commit(temporary: str, final: str) -> None:
         raise OutputError(f"cannot write {final}: {exc.strerror or exc}") from None
 
 
-def check_writable_folder(folder: str, what: str = "output folder") -> None:
-    """Raise OutputError unless ``folder`` is an existing folder this process may write."""
-    if os.path.exists(folder) and not os.path.isdir(folder):
-        raise OutputError(f"{what} is a file, not a folder: {folder}")
-    if not os.path.isdir(folder):
-        raise OutputError(f"{what} does not exist: {folder}")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise OutputError(f"{what} is not writable: {folder}")
+def write_text(path: str, text: str) -> None:
+    """Write ``text`` to ``path`` atomically: a temporary beside it, read back, renamed."""
+    remove_stale(path)
+    temporary = temporary_path(path)
+    try:
+        with open(temporary, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        with open(temporary, encoding="utf-8") as fh:
+            complete = fh.read() == text
+    except OSError as exc:
+        discard(temporary)
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    if not complete:
+        discard(temporary)
+        raise OutputError(f"{path} did not write completely")
+    commit(temporary, path)
 
 
 def check_png(path: str, size: tuple = None) -> tuple:

@@ -148,12 +148,36 @@ def predictor_runs(data, out):
     return "Predictor runs both exported models"
 
 
+def untrusted_checkpoint_refused():
+    """A checkpoint that would run code when unpickled is refused, and the code never runs."""
+    import pickle
+    import torch
+    from models import load_checkpoint
+    folder = tempfile.mkdtemp(prefix="deftnet_ckpt_")
+    flag = os.path.join(folder, "ran")
+
+    class Payload:
+        def __reduce__(self):
+            return (open, (flag, "w"))
+
+    path = os.path.join(folder, "evil.pt")
+    torch.save({"state_dict": {}, "hp": Payload()}, path, pickle_module=pickle)
+    try:
+        load_checkpoint(path)
+    except ValueError as exc:
+        assert "not a readable DeFT-Net checkpoint" in str(exc), exc
+    else:
+        raise AssertionError("an unsafe checkpoint was loaded")
+    assert not os.path.exists(flag), "the checkpoint's code ran"
+    return "an unsafe checkpoint is refused without running its code"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--data", default=os.path.join(SHARED, "mocap"))
     ap.add_argument("--skeleton", default=os.path.join(SHARED, "h36m_skeleton.json"))
     args = ap.parse_args()
-    results = []
+    results = [check("untrusted checkpoint", untrusted_checkpoint_refused)]
     if os.path.isfile(args.skeleton):
         results.append(check("--format h36m training/evaluation",
                              lambda: h36m_checks(args.skeleton)))
