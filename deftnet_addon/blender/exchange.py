@@ -76,8 +76,8 @@ def _check_bvh_motion(path):
     found = re.search(rb"(?i)(?<![\w.])[-+]?(nan|inf|infinity)(?![\w.])", data[motion:])
     if found:
         frame = data[motion:motion + found.start()].count(b"\n") - 2   # after Frames:, Frame Time:
-        raise ExchangeError(f"the BVH has NaN or infinite values in frame {max(frame, 1)} of its "
-                         "MOTION data; fix or re-export the file")
+        raise ExchangeError(f"the BVH has NaN or infinite values in frame {max(frame, 1)} "
+                            "of its MOTION data; fix or re-export the file")
     lines = data[motion:].split(b"\n")
     declared = re.match(rb"\s*Frames:\s*(\d+)", lines[1] if len(lines) > 1 else b"")
     rows = [ln.split() for ln in lines[3:] if ln.strip()]
@@ -86,7 +86,7 @@ def _check_bvh_motion(path):
         held = len(rows) - (len(rows[-1]) != width)
         if held < int(declared.group(1)):
             raise ExchangeError(f"the BVH declares {int(declared.group(1))} frames but holds "
-                             f"only {held} (truncated?); re-export the file")
+                                f"only {held} (truncated?); re-export the file")
 
 
 # extension -> (Blender add-on, operator, its options): Blender's own importers
@@ -156,7 +156,7 @@ def open_input(path: str) -> str:
         _import_file(path, ext)
     else:
         raise ExchangeError(f"unsupported file type {ext or '(none)'}; use "
-                         + ", ".join(INPUT_EXTENSIONS))
+                            + ", ".join(INPUT_EXTENSIONS))
     return ext.lstrip(".")
 
 

@@ -1,6 +1,4 @@
 """Saving verified copies of the current .blend file."""
-import os
-
 import bpy
 
 from ..core import output_files

@@ -32,7 +32,8 @@ def remove_stale(final: str) -> list:
     """Delete temporaries of ``final`` left by killed runs (ours and Blender's ``@`` files)."""
     folder, name = os.path.split(os.path.abspath(final))
     stem, ext = os.path.splitext(name)
-    pattern = os.path.join(glob.escape(folder), f".{glob.escape(stem)}{TEMP_TAG}*{glob.escape(ext)}")
+    pattern = os.path.join(glob.escape(folder),
+                           f".{glob.escape(stem)}{TEMP_TAG}*{glob.escape(ext)}")
     stale = glob.glob(pattern) + glob.glob(pattern + "@")
     stale += [p for p in [os.path.join(folder, name + "@")] if os.path.isfile(p)]
     for path in stale:
