@@ -155,6 +155,8 @@ def hostile(tmp_path_factory):
     files["fast_bvh"] = d / "fast.bvh"
     files["fast_bvh"].write_text(head + "MOTION\n" + lines[0] + "\nFrame Time: 1e-9\n"
                                  + "\n".join(lines[2:]) + "\n")
+    files["long_bvh"] = d / "long.bvh"                 # declares 5 million frames
+    files["long_bvh"].write_text(head + "MOTION\nFrames: 5000000\n" + "\n".join(lines[1:]) + "\n")
     nan = lines[:]
     row = nan[9].split()
     row[4] = "nan"
@@ -287,7 +289,8 @@ BAD_INPUTS = {
     "empty_blend": "not a readable .blend file",
     "garbage_bvh": "not a readable .bvh file",
     "truncated_bvh": "declares 60 frames but holds only",
-    "fast_bvh": "frame rate of 1e+09 fps",
+    "fast_bvh": "the BVH has a frame rate of 1e+09 fps",
+    "long_bvh": "the BVH has 5000000 frames; at most 200000",
     "nan_bvh": "NaN or infinite values in frame 8",
     "nan_blend": "NaN or infinite",
     "inf_blend": "NaN or infinite",

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..core import bvh, gltf
 from ..core.errors import DeftNetError
+from ..core.motion import check_sampling
 
 
 class ExchangeError(DeftNetError, ValueError):
@@ -80,6 +81,13 @@ def _check_bvh_motion(path):
                             "of its MOTION data; fix or re-export the file")
     lines = data[motion:].split(b"\n")
     declared = re.match(rb"\s*Frames:\s*(\d+)", lines[1] if len(lines) > 1 else b"")
+    frame_time = re.match(rb"\s*Frame Time:\s*(\S+)", lines[2] if len(lines) > 2 else b"")
+    try:
+        fps = 1.0 / float(frame_time.group(1))
+    except (AttributeError, ValueError, ZeroDivisionError):
+        fps = None                              # the importer says what is wrong
+    if declared and fps:                        # refuse before the importer spends its time
+        check_sampling(fps, int(declared.group(1)), "the BVH")
     rows = [ln.split() for ln in lines[3:] if ln.strip()]
     if declared and rows:
         width = len(rows[0])
