@@ -62,8 +62,9 @@ def _parse_hierarchy(tokens):
     raise BVHError("no MOTION section")
 
 
-def read_bvh(path):
-    """Read a BVH file into a Motion (fps from ``Frame Time``, file units and axes)."""
+def read_bvh(path, max_frames=None):
+    """Read a BVH file into a Motion (fps from ``Frame Time``, file units and axes);
+    ``max_frames``: only the first frames (e.g. 1 to look at the skeleton in a pose)."""
     with open(path, "r", encoding="utf-8", errors="replace") as fh:
         text = fh.read()
     head, sep, _ = text.partition("MOTION")
@@ -88,6 +89,8 @@ def read_bvh(path):
     if frames is None or frame_time is None or frame_time <= 0:
         raise BVHError(f"{path}: missing Frames / Frame Time")
     n_chan = sum(len(c) for c in channels)
+    if max_frames is not None:
+        frames = min(frames, int(max_frames))
     data = np.array(" ".join(lines[body_start:body_start + frames]).split(), dtype=np.float64)
     if data.size != frames * n_chan:
         raise BVHError(f"{path}: expected {frames}x{n_chan} values, found {data.size}")
