@@ -4,10 +4,10 @@ Input: bone names, parent indices and head/tail positions of one pose in armatur
 (the rest pose; for BVH skeletons, whose OFFSETs need not form a pose, a frame of motion).
 
 1. *Ignore extras*: twist, finger, face, IK/pole/control and end bones (by name, see
-   :mod:`.rig_names`; with ``DEF-`` bones present only those), and bones floating far from
-   their parent (IK targets, poles). Each remaining bone's parent is its nearest kept ancestor.
-2. *Limb ends*: at every branching bone, child subtrees reaching less than 12 % of the rig's
-   size (fingers, face, toes, heels) are collapsed; a biped then has exactly five ends.
+   :mod:`.rig_names`; with ``DEF-`` bones present only those; non-deforming bones when the
+   deform flags are known), and leaf bones floating far from their parent (IK targets, poles). Each remaining bone's parent is its nearest kept ancestor.
+2. *Limb ends*: at every branching bone, single leaf bones and child subtrees reaching less
+   than 12 % of the rig's size (fingers, face, toes, heels) are collapsed; a biped then has exactly five ends.
 3. *Topology*: the ends whose common ancestor holds three of them are the upper body (arms
    and head); the other two are the legs. Of the upper three, the head continues the
    hips->chest direction.
@@ -56,7 +56,7 @@ class RigMapping:
 class _Tree:
     """The kept bones as a tree: parent, children, points, names."""
 
-    def __init__(self, names, parents, heads, tails):
+    def __init__(self, names, parents, heads, tails, deform=None):
         self.names = list(names)
         self.info = [name_info(n) for n in self.names]
         self.heads = np.asarray(heads, dtype=np.float64).reshape(-1, 3)
@@ -65,9 +65,11 @@ class _Tree:
         pts = np.concatenate((self.heads, self.tails))
         self.size = float(np.max(np.ptp(pts, axis=0))) if len(pts) else 0.0
         keep = np.array([not i.extra for i in self.info], dtype=bool)
-        deform = np.array([n.upper().startswith("DEF-") for n in self.names])
-        if deform.sum() >= 10:
-            keep &= deform
+        prefixed = np.array([n.upper().startswith("DEF-") for n in self.names])
+        if prefixed.sum() >= 10:
+            keep &= prefixed
+        if deform is not None and np.sum(keep & np.asarray(deform, bool)) >= len(CANONICAL_JOINTS):
+            keep &= np.asarray(deform, bool)
         self.parent = self._reduced(parents, keep)
         self._drop_floating(keep)
         self.keep = keep
@@ -142,7 +144,7 @@ def _major_children(tree, b):
     if len(kids) < 2:
         return kids
     limit = MINOR_REACH * tree.size
-    return [c for c in kids if tree.reach(tree.heads[b], c) >= limit]
+    return [c for c in kids if tree.children[c] and tree.reach(tree.heads[b], c) >= limit]
 
 
 def _ends(tree, root):
@@ -189,12 +191,12 @@ def _unit(v):
     return v / n if n > 1e-12 else v * 0.0
 
 
-def _chain(tree, top, end, to_leaf=False):
+def _chain(tree, top, end, to_leaf=False, most_children=2):
     """Bones from below ``top`` down to ``end`` (``to_leaf``: then on through the best child,
-    a toe by name first, to a leaf)."""
+    a toe by name first, to a leaf, past bones with at most ``most_children`` children)."""
     path = tree.path_up(end)
     chain = path[:path.index(top)][::-1]
-    while to_leaf and tree.children[chain[-1]]:
+    while to_leaf and 0 < len(tree.children[chain[-1]]) <= most_children:
         kids = tree.children[chain[-1]]
         named = [c for c in kids if tree.info[c].role == "toe"]
         best = named[0] if len(named) == 1 else max(
@@ -208,10 +210,12 @@ def _points(tree, chain):
     return np.concatenate((tree.heads[chain], tree.tails[chain[-1:]]))
 
 
-def _limb_split(pts, i_end, ratio):
+def _limb_split(pts, i_end, ratio, coverage):
     """``(score, (i, j))``: the upper limb pts[i]->pts[j] and lower pts[j]->pts[i_end] most
-    like a human limb (length ratio, first bone along the limb, a straight rest limb)."""
+    like a human limb (length ratio, first bone along the limb, a straight rest limb, and
+    with weight ``coverage`` as much of the chain as possible: not a twist segment)."""
     best, pick = np.inf, None
+    span = max(float(np.linalg.norm(pts[i_end] - pts[0])), 1e-12)
     for i in range(i_end - 1):
         for j in range(i + 1, i_end):
             upper, lower = pts[j] - pts[i], pts[i_end] - pts[j]
@@ -221,7 +225,8 @@ def _limb_split(pts, i_end, ratio):
                 continue
             score = (abs(np.log(lu / ll) - np.log(ratio))
                      + 2.0 * (1.0 - float(_unit(first) @ _unit(upper)))
-                     + 0.5 * (1.0 - float(_unit(upper) @ _unit(lower))))
+                     + 0.5 * (1.0 - float(_unit(upper) @ _unit(lower)))
+                     + coverage * max(0.0, 1.0 - (lu + ll) / span))
             if score < best:
                 best, pick = score, (i, j)
     return best, pick
@@ -286,14 +291,15 @@ def _facing(tree, legs_found, up):
     return (forward if along >= 0.0 else -forward), strength
 
 
-def map_rig(names, parents, heads, tails=None) -> RigMapping:
+def map_rig(names, parents, heads, tails=None, deform=None) -> RigMapping:
     """Map the canonical joints onto a rig (see the module docstring).
 
     names (B), parents (B,) with -1 for roots, heads/tails (B, 3) of one pose in armature
-    space (tails default to the heads). Raises :class:`~.skeleton.MappingError` with what was
+    space (tails default to the heads); deform (B,) bool: the deforming bones, when known
+    (controls and mechanism bones do not deform). Raises :class:`~.skeleton.MappingError` with what was
     found and what is missing when the rig is not a biped.
     """
-    tree = _Tree(names, parents, heads, tails)
+    tree = _Tree(names, parents, heads, tails, deform)
     root = _main_root(tree)
     tree.body_size(root)
     ends = _ends(tree, root)
@@ -328,11 +334,11 @@ def map_rig(names, parents, heads, tails=None) -> RigMapping:
 def _leg(tree, hips, end):
     """``(chain, (hip, knee, ankle, toe) bones, ankle point, toe point)`` of one leg: the
     ankle is where the chain turns most sharply into a shorter foot, with a toe bone after."""
-    chain = _chain(tree, hips, end, to_leaf=True)
+    chain = _chain(tree, hips, end, to_leaf=True, most_children=len(tree.names))
     pts = _points(tree, chain)
     best, pick = np.inf, None
     for k in range(2, len(chain) - 1):
-        score, split = _limb_split(pts, k, LEG_RATIO)
+        score, split = _limb_split(pts, k, LEG_RATIO, 1.0)
         if split is None:
             continue
         shin, foot = pts[k] - pts[split[1]], pts[k + 1] - pts[k]
@@ -350,13 +356,14 @@ def _leg(tree, hips, end):
 
 
 def _arm(tree, chest, end):
-    """``(chain, (shoulder, elbow, wrist) bones)`` of one arm."""
-    chain = _chain(tree, chest, end)
+    """``(chain, (shoulder, elbow, wrist) bones)`` of one arm (on past the end into a hand
+    that only a twist bone hid, not into fingers)."""
+    chain = _chain(tree, chest, end, to_leaf=True)
     pts = _points(tree, chain)
     best, pick = np.inf, None
     for w in range(2, len(chain)):
-        score, split = _limb_split(pts, w, ARM_RATIO)
-        score += 0.3 * (len(chain) - 1 - w)
+        score, split = _limb_split(pts, w, ARM_RATIO, 0.3)
+        score += 0.15 * (len(chain) - 1 - w)
         if split is not None and score < best:
             best, pick = score, (chain[split[0]], chain[split[1]], chain[w])
     if pick is None:
@@ -424,13 +431,13 @@ def _result(tree, out, up, forward, left):
 _RANK = {"high": 2, "medium": 1, "low": 0}
 
 
-def map_poses(names, parents, poses) -> RigMapping:
+def map_poses(names, parents, poses, deform=None) -> RigMapping:
     """The best :func:`map_rig` over several ``(heads, tails)`` poses of one rig (e.g. the rest
     pose and a frame of motion, for BVH skeletons whose OFFSETs are not a standing pose)."""
     best, error = None, None
     for heads, tails in poses:
         try:
-            found = map_rig(names, parents, heads, tails)
+            found = map_rig(names, parents, heads, tails, deform)
         except MappingError as exc:
             error = error or exc
             continue
