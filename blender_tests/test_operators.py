@@ -9,6 +9,7 @@ from helpers import MOCAP, action_keys, activate, import_bvh, installed
 
 markers = installed("blender.markers")
 anim_io = installed("blender.anim_io")
+pipeline = installed("blender.pipeline")
 
 BVH = os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_normal_001.bvh")
 needs_mocap = pytest.mark.skipif(not os.path.isfile(BVH), reason=f"shared mocap not found at {MOCAP}")
@@ -103,13 +104,13 @@ def test_retime_bad_input_changes_nothing(walker):
 
 
 @needs_mocap
-def test_unknown_foot_bone_is_reported(walker):
-    walker.deftnet.foot_bone = "no_such_bone"
+def test_unknown_mapped_bone_is_reported(walker):
+    pipeline.store_mapping(walker, {"ankle_r": "no_such_bone"})   # the other rows left empty
     _fails(bpy.ops.deftnet.detect_contacts, "'no_such_bone' not found")
     assert len(markers.get_contacts(walker.animation_data.action)) == 0
 
 
-def test_foot_bone_not_found_by_name(empty_scene):
+def test_single_bone_rig_is_refused_as_no_biped(empty_scene):
     data = bpy.data.armatures.new("Blob")
     obj = bpy.data.objects.new("Blob", data)
     bpy.context.scene.collection.objects.link(obj)
@@ -120,7 +121,8 @@ def test_foot_bone_not_found_by_name(empty_scene):
     bpy.ops.object.mode_set(mode='OBJECT')
     obj.pose.bones["thing"].keyframe_insert("location", frame=1)
     obj.pose.bones["thing"].keyframe_insert("location", frame=10)
-    _fails(bpy.ops.deftnet.detect_contacts, "no bone for the 'ankle_r' joint")
+    _fails(bpy.ops.deftnet.detect_contacts, r"not a biped: found 1 limb chain end.*'thing'.*"
+                                            "missing branches")
 
 
 def test_no_action_is_reported(empty_scene):

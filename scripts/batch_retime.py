@@ -23,10 +23,16 @@ Started from Python, ``BLENDER_USER_RESOURCES`` is pointed at a temporary folder
 (unless already set), so the run never touches ``~/.config/blender``.
 
 Console: one line per input, e.g. ``[3/20] walk.bvh ... ok (6 cycles, P=33)``.
+Bones: ``--mapping FILE.json`` (a rig mapping preset, e.g. one of deftnet_addon/presets/)
+maps the canonical joints on every armature; without it, an armature's mapping table, else
+the joints found from its structure. ``--foot BONE`` overrides the right ankle.
+
 Report (``--report FILE.json``): ``{"results": [{"input", "ok", "error", "armature",
 "source_action", "action", "fps", "contacts", "cycle_lengths", "period", "frames",
-"output"}, ...]}``, one entry per armature (one per input when it fails before an armature
-is found); ``contacts`` are source frames, ``frames`` is the new action's [first, last] frame.
+"output", "mapping", "mapping_confidence"}, ...]}``, one entry per armature (one per input
+when it fails before an armature is found); ``contacts`` are source frames, ``frames`` is
+the new action's [first, last] frame; ``mapping`` is {joint: bone} used (null when the rig
+cannot be mapped), ``mapping_confidence`` 'preset', 'high', 'medium', 'low' or 'edited'.
 Exit status: 0 when every input succeeded, 1 when any failed (the others are still done),
 2 on bad usage.
 """
@@ -76,7 +82,10 @@ def parse_args(argv):
                         help="beats per right-to-right cycle with --bpm (default 2)")
     parser.add_argument("--armature", metavar="NAME", help="only this armature")
     parser.add_argument("--foot", metavar="BONE", default="",
-                        help="right foot bone (default: found by name)")
+                        help="right foot bone (default: from the rig mapping)")
+    parser.add_argument("--mapping", metavar="FILE.json",
+                        help="rig mapping preset (default: the armature's table, else found "
+                             "from the rig's structure)")
     parser.add_argument("--report", metavar="FILE.json", help="write the JSON report here")
     parser.add_argument("--in-place", action="store_true", help="remove the root's progress")
     parser.add_argument("--loop", action="store_true", help="make the result loop seamlessly")
@@ -118,6 +127,8 @@ class Batch:
         self.contacts_core = mod("core.contacts")
         self.retime_core = mod("core.retime")
         self.skeleton = mod("core.skeleton")
+        self.presets = mod("core.rig_presets")
+        self.preset = None
         self.user_errors = (InputError, self.anim_io.AnimIOError, self.contacts_core.ContactError,
                             self.retime_core.RetimeError, self.skeleton.MappingError)
 
@@ -130,14 +141,32 @@ class Batch:
             existing = self.markers.get_contacts(action)
             if len(existing):
                 return [int(f) for f in existing], "markers"
-        found = self.pipeline.detect(obj, action, args.foot)
+        found = self.pipeline.detect(obj, action, self.mapping_for(obj))
         return [int(f) for f in found], "detected"
+
+    def mapping_for(self, obj):
+        """{joint: bone} given on the command line for ``obj`` (None: the rig's own)."""
+        mapping = dict(self.presets.fit_preset(self.preset, obj.data.bones.keys())) \
+            if self.preset else {}
+        if self.args.foot:
+            mapping["ankle_r"] = self.args.foot
+        return mapping or None
+
+    def record_mapping(self, obj, entry):
+        """The mapping used in the report (none when the rig cannot be mapped)."""
+        mapping = self.mapping_for(obj)
+        try:
+            entry["mapping"] = self.pipeline.rig_mapping(obj, mapping)
+            entry["mapping_confidence"] = self.pipeline.mapping_confidence(obj, mapping)
+        except self.skeleton.MappingError:
+            entry["mapping"] = entry["mapping_confidence"] = None
 
     def retime_armature(self, obj, entry):
         args = self.args
         action = obj.animation_data.action
         entry.update(armature=obj.name, source_action=action.name,
                      fps=self.anim_io.scene_fps(self.bpy.context.scene))
+        self.record_mapping(obj, entry)
         contacts, _how = self.contacts_for(obj, action)
         entry["contacts"] = contacts
         if args.bpm is not None:
@@ -182,7 +211,8 @@ class Batch:
 def _entry(path):
     return {"input": path, "ok": False, "error": None, "armature": None, "source_action": None,
             "action": None, "fps": None, "contacts": None, "cycle_lengths": None,
-            "period": None, "frames": None, "output": None}
+            "period": None, "frames": None, "output": None, "mapping": None,
+            "mapping_confidence": None}
 
 
 def main(argv=None):
@@ -192,6 +222,12 @@ def main(argv=None):
     except (AttributeError, ValueError):
         pass
     batch = Batch(args)
+    if args.mapping:
+        try:
+            batch.preset = batch.presets.load_preset(args.mapping)[1]
+        except batch.skeleton.MappingError as err:
+            print(f"deftnet batch_retime: error: {err}", file=sys.stderr, flush=True)
+            return 1
     print(f"deftnet batch_retime: using the {batch.where}", flush=True)
     os.makedirs(args.output_dir, exist_ok=True)
     inputs = expand_inputs(args.inputs)

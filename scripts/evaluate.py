@@ -15,7 +15,8 @@ the 32 joints (method.md D.1). With canonical-joint models (the shipped ones) er
 mean Euclidean distance (mm) over the 19 canonical joints (hips trajectory included), which
 the tables and the report say. Frame k = 40*k ms after the last observed pose. ``--retimed``
 evaluates motion re-timed on detected contacts (or on ``--anchors`` for h36m); ``--both``
-writes ``{"original": report, "retimed": report}``.
+writes ``{"original": report, "retimed": report}``. BVH joints come from ``--mapping
+FILE.json`` (a rig mapping preset) when given, else from each file's skeleton structure.
 """
 import argparse
 import json
@@ -32,6 +33,7 @@ from deftnet_addon.core import h36m, h36m_clips, h36m_layout, mocap  # noqa: E40
 from deftnet_addon.core.anchors import read_anchors               # noqa: E402
 from deftnet_addon.core.config import history_shift, load_config, skeleton_of  # noqa: E402
 from deftnet_addon.core.metrics import mpjpe32_per_window, mpjpe_per_window  # noqa: E402
+from deftnet_addon.core.rig_presets import load_preset            # noqa: E402
 
 ALL_MODELS = ("zero_velocity", "constant_velocity", "histrep", "deftnet")
 TABLE_FRAMES = (1, 3, 5, 8, 9, 10, 15, 20, 25)       # the paper's Table 1 frames first
@@ -67,6 +69,7 @@ def parse(argv=None):
                          "on, all 15 for canonical-joint models)")
     ap.add_argument("--subject", default="S5")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--mapping", default=None, help="bvh: rig mapping preset (JSON)")
     args = ap.parse_args(argv)
     args.models = [m.strip() for m in args.models.split(",") if m.strip()]
     bad = [m for m in args.models if m not in ALL_MODELS]
@@ -85,7 +88,8 @@ def bvh_clips(args, cfg, retimed):
     clips = []
     for rel in chosen:
         try:
-            c = mocap.load_bvh_clip(os.path.join(args.data, rel), cfg["fps"], retimed)
+            c = mocap.load_bvh_clip(os.path.join(args.data, rel), cfg["fps"], retimed,
+                                    mapping=args.mapping_joints)
         except ValueError as exc:
             print(f"  skipped {rel}: {exc}", file=sys.stderr)
             continue
@@ -193,7 +197,9 @@ def run(args, cfg, predictor, retimed):
             items.append((c, ends, shift, None))
             clips_info.append({"clip": c.name, "frames": int(len(c.positions)),
                                "period": round(c.period, 2), "windows": int(len(ends))})
-        protocol = f"bvh {chosen}, window stride {args.stride}"
+        protocol = (f"bvh {chosen}, window stride {args.stride}, joints "
+                    + (f"from {os.path.basename(args.mapping)}" if args.mapping
+                       else "found from each skeleton"))
     else:
         by_key = h36m_test_clips(args, cfg, retimed)
         actions = sorted({a for a, _ in by_key})
@@ -298,6 +304,7 @@ def _plot_numpy(reports, path):
 
 def main(argv=None):
     args = parse(argv)
+    args.mapping_joints = load_preset(args.mapping)[1] if args.mapping else None
     cfg = load_config(args.model_dir)
     predictor = None
     learned = [m for m in args.models if m in ("histrep", "deftnet")]

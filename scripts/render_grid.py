@@ -13,6 +13,8 @@ with Blender's own importer). Rows (``--rows``, comma-separated): ``original``, 
 a floor line, a row label and a frame number; a red marker under the right foot flags the
 cell nearest to each right-foot contact (action markers, else detected). Workbench, one PNG.
 
+``--mapping FILE.json`` (a rig mapping preset) gives the canonical joints' bones; by default
+the armature's mapping table, else the joints found from the rig's structure.
 ``--layout FILE.json`` also writes ``{"size": [w, h], "rows", "frames", "start",
 "cells": [{"row", "col", "box": [x0, y0, x1, y1]}]}`` (pixels, top-left origin).
 Exit status: 0 on success, 1 when the grid cannot be made (the message says why), 2 on bad
@@ -41,6 +43,7 @@ def parse_args(argv):
                         help="last observed frame of the forecasts (histrep/deftnet rows)")
     parser.add_argument("--armature", default="", help="armature to use in a .blend")
     parser.add_argument("--layout", default="", help="also write the cell layout as JSON")
+    parser.add_argument("--mapping", default="", help="rig mapping preset (JSON)")
     args = parser.parse_args(argv)
     bad = [r for r in args.rows.split(",") if r.strip() and r.strip() not in ROWS]
     if bad or not args.rows.strip():
@@ -53,6 +56,7 @@ def main(argv=None):
     _bpy_env.start_bpy()
     pkg, where = _bpy_env.deftnet()
     render = _bpy_env.submodule(pkg, "blender.render")
+    presets = _bpy_env.submodule(pkg, "core.rig_presets")
     errors = (_bpy_env.InputError, render.GridError, _bpy_env.submodule(pkg, "core.skeleton").MappingError,
               _bpy_env.submodule(pkg, "blender.anim_io").AnimIOError,
               _bpy_env.submodule(pkg, "blender.ghosts").GhostError)
@@ -61,9 +65,11 @@ def main(argv=None):
         render.check_output(os.path.abspath(args.output))
         _bpy_env.load_input(args.input)
         obj = _bpy_env.animated_armatures(args.armature)[0]
+        mapping = presets.fit_preset(presets.load_preset(args.mapping)[1],
+                                     obj.data.bones.keys()) if args.mapping else None
         t = time.perf_counter()
         result = render.render_grid(obj, obj.animation_data.action, args.output, rows=args.rows,
-                                    frames=args.frames, start=args.start)
+                                    frames=args.frames, start=args.start, mapping=mapping)
         total = time.perf_counter() - t
     except errors as err:
         print(f"render_grid: error: {err}", file=sys.stderr, flush=True)

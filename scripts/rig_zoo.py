@@ -137,7 +137,11 @@ def build(spec):
 def _limbs(b, spec, side_fmt, s, hips, chest, truth):
     n = spec["names"]
     twist = spec.get("twist")
-    twist_name = lambda name: spec.get("twist_fmt", "{}_twist").format(name)
+    fmt = spec.get("twist_fmt", "{}_twist")
+    def twist_name(name):
+        if isinstance(fmt, str):
+            return fmt.format(name)
+        return name.replace(*fmt) if fmt[0] in name else name + fmt[1]
     start, elbow, wrist, tip, direction = _arm_points(s, spec.get("a_pose", False))
     clav = b.add(side_fmt("clavicle", s), chest, start * [0.15, 1, 1] + [0, 0, -0.02],
                  start - direction * 0.01)
@@ -252,21 +256,22 @@ CONVENTIONS = (
              "Armature|CC_Base_{s}_Calf", "Armature|CC_Base_{s}_Foot",
              "Armature|CC_Base_{s}_ToeBase", hip_root="Armature|CC_Base_Hip")),
     dict(id="daz_genesis8", sides={"l": "l", "r": "r"}, split_pelvis=True, twist="chain",
-         twist_fmt="{}Twist", a_pose=True, fingers=True, axes="y_up", units=100.0,
+         twist_fmt=("Bend", "Twist"), a_pose=True, fingers=True, axes="y_up", units=100.0,
          names=_names("pelvis", ["abdomenLower", "abdomenUpper", "chestLower"], "chestUpper",
                       ["neckLower", "neckUpper"], "head", "{s}Collar", "{s}ShldrBend",
                       "{s}ForearmBend", "{s}Hand", "{s}ThighBend", "{s}Shin", "{s}Foot",
                       "{s}Toe", hip_root="hip", finger="{s}{{f}}{{k}}")),
     dict(id="vrm_vroid", sides={"l": "L", "r": "R"}, a_pose=True, root="Root", fingers=True,
          face=True, axes="y_up_z_back", names=_names(
-             "J_Bip_C_Hips", ["J_Bip_C_Spine"], "J_Bip_C_Chest", ["J_Bip_C_Neck"],
+             "J_Bip_C_Hips", ["J_Bip_C_Spine", "J_Bip_C_Chest"], "J_Bip_C_UpperChest",
+             ["J_Bip_C_Neck"],
              "J_Bip_C_Head", "J_Bip_{s}_Shoulder", "J_Bip_{s}_UpperArm", "J_Bip_{s}_LowerArm",
              "J_Bip_{s}_Hand", "J_Bip_{s}_UpperLeg", "J_Bip_{s}_LowerLeg", "J_Bip_{s}_Foot",
              "J_Bip_{s}_ToeBase", eye="J_Adj_{s}_FaceEye", jaw="J_Bip_C_Jaw",
              finger="J_Bip_{s}_{{f}}{{k}}")),
     dict(id="makehuman_default", sides={"l": "L", "r": "R"}, twist="chain",
-         twist_fmt="{}02", names=_names(
-             "root", ["spine05", "spine04", "spine03"], "spine02", ["neck01", "neck02"],
+         twist_fmt=("01.", "02."), names=_names(
+             "root", ["spine05", "spine04", "spine03", "spine02"], "spine01", ["neck01", "neck02"],
              "head", "clavicle.{s}", "upperarm01.{s}", "lowerarm01.{s}", "wrist.{s}",
              "upperleg01.{s}", "lowerleg01.{s}", "foot.{s}", "toe1-1.{s}")),
     dict(id="cmu_cmuconvert", sides={"l": "Left", "r": "Right"}, hip_offset=True,
@@ -289,10 +294,15 @@ CONVENTIONS = (
              "Hips", ["Spine"], "Spine1", ["Neck"], "Head", "{s}Shoulder", "{s}Arm",
              "{s}ForeArm", "{s}Hand", "{s}UpLeg", "{s}Leg", "{s}Foot", "{s}ToeBase",
              toe_end="{s}ToeEnd", head_end="HeadEnd")),
-    dict(id="smpl", sides={"l": "left", "r": "right"}, axes="y_up", names=_names(
-        "pelvis", ["spine1", "spine2"], "spine3", ["neck"], "head", "{s}_collar",
-        "{s}_shoulder", "{s}_elbow", "{s}_wrist", "{s}_hip", "{s}_knee", "{s}_ankle",
-        "{s}_foot")),
+    dict(id="smpl", sides={"l": "L", "r": "R"}, axes="y_up", names=_names(
+        "Pelvis", ["Spine1", "Spine2"], "Spine3", ["Neck"], "Head", "{s}_Collar",
+        "{s}_Shoulder", "{s}_Elbow", "{s}_Wrist", "{s}_Hip", "{s}_Knee", "{s}_Ankle",
+        "{s}_Foot")),
+    dict(id="daz_genesis9", sides={"l": "l", "r": "r"}, split_pelvis=True, twist="leaf",
+         twist_fmt="{}_twist1", a_pose=True, axes="y_up", units=100.0, names=_names(
+             "pelvis", ["spine1", "spine2", "spine3"], "spine4", ["neck1", "neck2"], "head",
+             "{s}_shoulder", "{s}_upperarm", "{s}_forearm", "{s}_hand", "{s}_thigh",
+             "{s}_shin", "{s}_foot", "{s}_toes", hip_root="hip")),
     dict(id="game_tilted", sides={"l": "L", "r": "R"}, root="Root", ik=True, fingers=True,
          face=True, axes="tilted", units=1.0, names=_names(
              "b_Hips", ["b_Spine"], "b_Chest", ["b_Neck"], "b_Head", "b_Clavicle_{s}",

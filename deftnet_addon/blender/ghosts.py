@@ -22,7 +22,7 @@ from ..core import preview
 from ..core.features import canonical_positions, resample, world_to_yup_mm
 from ..core.motion import transform_points
 from ..core.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS
-from . import anim_io, markers
+from . import anim_io, markers, pipeline
 
 COLLECTION = "DeFT-Net Ghosts"
 TAG = "deftnet_ghost"
@@ -87,14 +87,16 @@ class ActionData:
 
     positions (F, J, 3) world units; first: frame number of index 0; fps; unit_to_mm;
     period (source frames) and period_source for DeFT; baked {model: (F, T, J, 3) float32}
-    with NaN rows where no prediction exists yet; failed {model: message}.
+    with NaN rows where no prediction exists yet; failed {model: message}. The joints are
+    the armature's rig mapping (or ``mapping``, {joint: bone}).
     """
 
-    def __init__(self, obj, action, predictor):
+    def __init__(self, obj, action, predictor, mapping=None):
         motion, _ = anim_io.read_motion(obj, action)
         world = np.array(obj.matrix_world)
         self.key = data_key(obj, action)
-        self.positions = transform_points(world, canonical_positions(motion))
+        joints = pipeline.rig_mapping(obj, mapping)
+        self.positions = transform_points(world, canonical_positions(motion, joints))
         self.first = int(round(motion.frame_start))
         self.fps = float(motion.fps)
         self.unit_to_mm = preview.guess_unit_to_mm(self.positions)

@@ -1,6 +1,10 @@
-"""Operators for foot contacts and periodic retiming (thin shells over ``pipeline``)."""
+"""Operators for the rig mapping, foot contacts and periodic retiming (thin shells over
+``pipeline``)."""
+import os
+
 import bpy
 
+from ..core import rig_presets
 from ..core.contacts import ContactError
 from ..core.retime import RetimeError
 from ..core.skeleton import MappingError
@@ -12,8 +16,8 @@ USER_ERRORS = (AnimIOError, ContactError, RetimeError, MappingError, ghosts.Ghos
                render.GridError)
 
 
-class _ArmatureActionOperator:
-    """Shared poll and error reporting: subclasses implement ``run(context, obj, action)``."""
+class _ArmatureOperator:
+    """Shared poll and error reporting: subclasses implement ``run(context, obj)``."""
 
     @classmethod
     def poll(cls, context):
@@ -25,11 +29,83 @@ class _ArmatureActionOperator:
 
     def execute(self, context):
         try:
+            return self.run(context, context.active_object)
+        except USER_ERRORS as err:
+            self.report({'ERROR'}, str(err))
+            return {'CANCELLED'}
+
+
+class _ArmatureActionOperator(_ArmatureOperator):
+    """Like :class:`_ArmatureOperator` for an armature's active action:
+    ``run(context, obj, action)``."""
+
+    def execute(self, context):
+        try:
             obj, action = anim_io.armature_action(context.active_object)
             return self.run(context, obj, action)
         except USER_ERRORS as err:
             self.report({'ERROR'}, str(err))
             return {'CANCELLED'}
+
+
+class DEFTNET_OT_auto_map(_ArmatureOperator, bpy.types.Operator):
+    """Find the 19 canonical joints of the armature from its bone structure and names"""
+    bl_idname = "deftnet.auto_map"
+    bl_label = "Auto Map"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def run(self, context, obj):
+        found = pipeline.auto_mapping(obj)
+        pipeline.store_mapping(obj, found)
+        guessed = sum(found.guessed.values())
+        self.report({'INFO'} if found.overall == "high" else {'WARNING'},
+                    f"Rig mapped with {found.overall} confidence"
+                    + (f", {guessed} joint(s) guessed: check the table" if guessed else ""))
+        return {'FINISHED'}
+
+
+class _MappingFileOperator(_ArmatureOperator):
+    filepath: bpy.props.StringProperty(subtype='FILE_PATH', options={'SKIP_SAVE'})
+    filter_glob: bpy.props.StringProperty(default="*.json", options={'HIDDEN'})
+
+    def invoke(self, context, event):
+        if not self.filepath:
+            self.filepath = os.path.join(rig_presets.SHIPPED_DIR, "") if self.loads else \
+                f"{bpy.path.clean_name(context.active_object.name)}_mapping.json"
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+
+class DEFTNET_OT_load_mapping(_MappingFileOperator, bpy.types.Operator):
+    """Load a rig mapping preset (JSON) into the armature's mapping table"""
+    bl_idname = "deftnet.load_mapping"
+    bl_label = "Load Mapping"
+    bl_options = {'REGISTER', 'UNDO'}
+    loads = True
+
+    def run(self, context, obj):
+        name, joints = rig_presets.load_preset(bpy.path.abspath(self.filepath))
+        pipeline.store_mapping(obj, rig_presets.fit_preset(joints, obj.data.bones.keys()))
+        self.report({'INFO'}, f"Mapping {name!r} loaded")
+        return {'FINISHED'}
+
+
+class DEFTNET_OT_save_mapping(_MappingFileOperator, bpy.types.Operator):
+    """Save the armature's rig mapping (joints left empty found automatically) as a JSON preset"""
+    bl_idname = "deftnet.save_mapping"
+    bl_label = "Save Mapping"
+    loads = False
+
+    def run(self, context, obj):
+        path = bpy.path.abspath(self.filepath)
+        if not path.lower().endswith(".json"):
+            path += ".json"
+        try:
+            rig_presets.save_preset(path, pipeline.rig_mapping(obj), obj.name)
+        except OSError as exc:
+            raise MappingError(f"cannot write {path}: {exc.strerror}") from None
+        self.report({'INFO'}, f"Mapping saved to {path}")
+        return {'FINISHED'}
 
 
 class DEFTNET_OT_mark_contact(_ArmatureActionOperator, bpy.types.Operator):
@@ -92,7 +168,7 @@ class DEFTNET_OT_detect_contacts(_ArmatureActionOperator, bpy.types.Operator):
         wm = context.window_manager
         wm.progress_begin(0, 1)
         try:
-            frames = pipeline.detect(obj, action, obj.deftnet.foot_bone)
+            frames = pipeline.detect(obj, action)
         finally:
             wm.progress_end()
         if len(frames) == 0:
@@ -240,7 +316,8 @@ class DEFTNET_OT_render_grid(_ArmatureActionOperator, bpy.types.Operator):
         return {'FINISHED'}
 
 
-classes = (DEFTNET_OT_mark_contact, DEFTNET_OT_remove_contact, DEFTNET_OT_clear_contacts,
+classes = (DEFTNET_OT_auto_map, DEFTNET_OT_load_mapping, DEFTNET_OT_save_mapping,
+           DEFTNET_OT_mark_contact, DEFTNET_OT_remove_contact, DEFTNET_OT_clear_contacts,
            DEFTNET_OT_detect_contacts, DEFTNET_OT_jump_to_contact, DEFTNET_OT_retime,
            DEFTNET_OT_show_ghosts, DEFTNET_OT_clear_ghosts, DEFTNET_OT_bake_predictions,
            DEFTNET_OT_render_grid)

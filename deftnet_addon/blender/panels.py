@@ -46,7 +46,6 @@ class DEFTNET_PT_contacts(_DeftNetPanel, bpy.types.Panel):
             return
         action = _action(context)
         layout.label(text=action.name if action else "No active action", icon='ACTION')
-        layout.prop_search(obj.deftnet, "foot_bone", obj.data, "bones", text="Right Foot")
         row = layout.row(align=True)
         row.operator("deftnet.detect_contacts", icon='VIEWZOOM')
         row.operator("deftnet.mark_contact", icon='MARKER_HLT')
@@ -60,6 +59,45 @@ class DEFTNET_PT_contacts(_DeftNetPanel, bpy.types.Panel):
             layout.label(text=f"{len(cycles)} cycles, {cycles.min()}-{cycles.max()} frames "
                               f"(median {np.median(cycles):g})")
         layout.operator("deftnet.clear_contacts", icon='TRASH')
+
+
+class DEFTNET_UL_mapping(bpy.types.UIList):
+    """The armature's rig mapping: canonical joint, bone picker, confidence, guesses marked."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
+        row = layout.row(align=True)
+        split = row.split(factor=0.32, align=True)
+        split.label(text=item.joint, icon='ERROR' if item.guessed else 'BONE_DATA')
+        split.prop_search(item, "bone", context.active_object.data, "bones", text="")
+        row.label(text=f"{100 * item.confidence:.0f}%")
+
+
+class DEFTNET_PT_mapping(_DeftNetPanel, bpy.types.Panel):
+    bl_label = "Rig Mapping"
+    bl_parent_id = "DEFTNET_PT_contacts"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return obj is not None and obj.type == 'ARMATURE'
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.active_object.deftnet
+        row = layout.row(align=True)
+        row.operator("deftnet.auto_map", icon='ARMATURE_DATA')
+        row.operator("deftnet.load_mapping", text="", icon='IMPORT')
+        row.operator("deftnet.save_mapping", text="", icon='EXPORT')
+        if not len(settings.mapping):
+            layout.label(text="Not mapped yet: found automatically when used", icon='INFO')
+            return
+        guessed = sum(item.guessed for item in settings.mapping)
+        layout.label(text=f"Confidence: {settings.mapping_confidence}"
+                          + (f", {guessed} guessed" if guessed else ""),
+                     icon='ERROR' if guessed else 'CHECKMARK')
+        layout.template_list("DEFTNET_UL_mapping", "", settings, "mapping", settings,
+                             "mapping_index", rows=6)
 
 
 class DEFTNET_PT_retime(_DeftNetPanel, bpy.types.Panel):
@@ -159,6 +197,7 @@ class DEFTNET_PT_grid(_DeftNetPanel, bpy.types.Panel):
         op.rows = "original,retimed"
 
 
-classes = (DEFTNET_UL_contacts, DEFTNET_PT_contacts, DEFTNET_PT_retime, DEFTNET_PT_ghosts,
+classes = (DEFTNET_UL_contacts, DEFTNET_PT_contacts, DEFTNET_UL_mapping, DEFTNET_PT_mapping,
+           DEFTNET_PT_retime, DEFTNET_PT_ghosts,
            DEFTNET_PT_grid)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -4,8 +4,9 @@ import numpy as np
 
 from ..core import contacts as core_contacts
 from ..core import retime as core_retime
-from ..core import skeleton
+from ..core import rig_mapping as core_mapping
 from ..core.motion import joint_positions, subset
+from ..core.skeleton import CANONICAL_JOINTS, MappingError
 from . import anim_io, markers
 
 
@@ -16,46 +17,113 @@ def armature_up(obj):
     return up / np.linalg.norm(up)
 
 
-def foot_bones(obj, foot_override=""):
-    """(foot, toe-or-None, hip-or-None) bone names of the right leg of armature ``obj``."""
-    names = [b.name for b in obj.data.bones]
-    foot = skeleton.find_bone(names, "ankle_r", foot_override or None)
-    bone = obj.data.bones[foot]
-    toe = next((c.name for c in bone.children), None)
-    if toe is None:
+def _action_poses(obj, action, names):
+    """(heads, tails) of ``names`` at the first, middle and last frame of ``action``."""
+    first, last = anim_io.action_frame_range(action)
+    poses = []
+    for frame in sorted({first, (first + last) // 2, last}):
+        motion, _ = anim_io.read_motion(obj, action, (frame, frame))
+        heads, tails = joint_positions(motion, tails=True)
+        order = [motion.bone_index(n) for n in names]
+        poses.append((heads[0][order], tails[0][order]))
+    return poses
+
+
+def auto_mapping(obj, action=None):
+    """:class:`core.rig_mapping.RigMapping` of armature ``obj`` found from its bones' rest pose,
+    current pose and three frames of ``action`` (default: the active one), whichever maps
+    most confidently. Raises MappingError with what was found when it is no biped."""
+    bones = list(obj.data.bones)
+    names = [b.name for b in bones]
+    index = {n: i for i, n in enumerate(names)}
+    parents = [index[b.parent.name] if b.parent else -1 for b in bones]
+    vec = lambda items, attr: np.array([list(getattr(x, attr)) for x in items], dtype=np.float64)
+    pose = [obj.pose.bones[n] for n in names]
+    poses = [(vec(bones, "head_local"), vec(bones, "tail_local")),
+             (vec(pose, "head"), vec(pose, "tail"))]
+    action = action or (obj.animation_data.action if obj.animation_data else None)
+    if action is not None:
         try:
-            toe = skeleton.find_bone(names, "toe_r")
-        except skeleton.MappingError:
-            toe = None
-    try:
-        hip = skeleton.find_bone(names, "hip_r")
-    except skeleton.MappingError:
-        hip = None
-    return foot, toe, hip
+            poses += _action_poses(obj, action, names)
+        except anim_io.AnimIOError:
+            pass                                   # an action without keys for this rig
+    return core_mapping.map_poses(names, parents, poses, [b.use_deform for b in bones])
+
+
+def stored_mapping(obj):
+    """{joint: bone} of the rows of ``obj``'s mapping table that name a bone ({} if none)."""
+    settings = getattr(obj, "deftnet", None)        # absent when the add-on is not registered
+    rows = settings.mapping if settings is not None else ()
+    return {row.joint: row.bone for row in rows if row.joint in CANONICAL_JOINTS and row.bone}
+
+
+def store_mapping(obj, found):
+    """Write a RigMapping (or a {joint: bone} dict, e.g. a preset) into ``obj``'s table."""
+    settings = obj.deftnet
+    is_found = isinstance(found, core_mapping.RigMapping)
+    bones = found.bones if is_found else found
+    settings.mapping.clear()
+    for joint in CANONICAL_JOINTS:
+        row = settings.mapping.add()
+        row.joint, row.bone = joint, bones.get(joint, "")
+        row.confidence = found.confidence[joint] if is_found else 1.0
+        row.guessed = bool(found.guessed[joint]) if is_found else False
+    settings.mapping_confidence = found.overall if is_found else "preset"
+
+
+def rig_mapping(obj, mapping=None, joints=CANONICAL_JOINTS):
+    """{joint: bone} of ``joints`` on armature ``obj``: ``mapping`` (e.g. a preset, or one
+    overridden joint) over the armature's mapping table, joints left empty found
+    automatically. Raises MappingError for a bone the armature lacks or a rig that cannot
+    be mapped."""
+    chosen = stored_mapping(obj)
+    chosen.update({j: b for j, b in (mapping or {}).items() if b})
+    missing = [j for j in joints if not chosen.get(j)]
+    if missing:
+        found = auto_mapping(obj).bones
+        chosen.update({j: found[j] for j in missing})
+    for joint in joints:
+        if chosen[joint] not in obj.data.bones:
+            raise MappingError(f"mapping bone {chosen[joint]!r} not found in the armature "
+                               f"(joint {joint})")
+    return {j: chosen[j] for j in joints}
+
+
+def mapping_confidence(obj, mapping=None):
+    """How the full mapping of ``obj`` came about: 'preset' (``mapping`` names every joint),
+    the table's state when it is complete ('high'/'medium'/'low'/'preset'/'edited'), else
+    the automatic mapping's confidence."""
+    if mapping is not None and all(mapping.get(j) for j in CANONICAL_JOINTS):
+        return "preset"
+    settings = getattr(obj, "deftnet", None)
+    if not mapping and len(stored_mapping(obj)) == len(CANONICAL_JOINTS) and settings is not None:
+        return settings.mapping_confidence or "edited"
+    return auto_mapping(obj).overall
+
+
+def foot_bones(obj, side="r", mapping=None):
+    """(ankle, toe, hip) bone names of one leg (``side`` 'l' or 'r') of armature ``obj``."""
+    joints = [f"ankle_{side}", f"toe_{side}", f"hip_{side}"]
+    bones = rig_mapping(obj, mapping, joints)
+    return tuple(bones[j] for j in joints)
 
 
 def leg_length(obj, foot, hip):
-    """Rest length from hip to ankle (falls back to the foot's parent chain)."""
+    """Rest length from hip to ankle."""
     bones = obj.data.bones
-    head = lambda n: np.array(bones[n].head_local)
-    if hip is None:
-        parent = bones[foot].parent
-        hip = parent.parent.name if parent is not None and parent.parent is not None else None
-    if hip is None:
-        return None
-    return float(np.linalg.norm(head(foot) - head(hip)))
+    return float(np.linalg.norm(np.array(bones[foot].head_local) - np.array(bones[hip].head_local)))
 
 
-def detect(obj, action=None, foot_override=""):
-    """Detected right-foot contact frames of ``action`` on armature ``obj``."""
+def detect(obj, action=None, mapping=None):
+    """Detected right-foot contact frames of ``action`` on armature ``obj`` (bones from
+    :func:`rig_mapping` with ``mapping``)."""
     motion, _ = anim_io.read_motion(obj, action)
-    foot, toe, hip = foot_bones(obj, foot_override)
-    motion = subset(motion, [foot] + ([toe] if toe else []))      # FK of the leg chain only
-    heads, tails = joint_positions(motion, tails=True)
-    toe_pos = tails[:, motion.bone_index(foot)] if toe is None else heads[:, motion.bone_index(toe)]
+    foot, toe, hip = foot_bones(obj, "r", mapping)
+    motion = subset(motion, [foot, toe, hip])              # FK of the leg chain only
+    heads = joint_positions(motion)
     found = core_contacts.detect_contacts(
-        heads[:, motion.bone_index(foot)], toe_pos, fps=motion.fps, up=armature_up(obj),
-        leg_length=leg_length(obj, foot, hip))
+        heads[:, motion.bone_index(foot)], heads[:, motion.bone_index(toe)], fps=motion.fps,
+        up=armature_up(obj), leg_length=leg_length(obj, foot, hip))
     return (found + motion.frame_start).astype(np.int64)
 
 

@@ -1,4 +1,4 @@
-"""Settings stored on the scene (retiming, ghosts) and on armature objects (foot bone)."""
+"""Settings stored on the scene (retiming, ghosts) and on armature objects (rig mapping)."""
 import bpy
 
 from ..core.preview import ROW_COLORS
@@ -12,10 +12,29 @@ PERIOD_MODE_ITEMS = (
 assert tuple(i[0] for i in PERIOD_MODE_ITEMS) == PERIOD_MODES
 
 
+def _bone_edited(self, context):
+    self.confidence, self.guessed = 1.0, False
+    self.id_data.deftnet.mapping_confidence = "edited"
+
+
+class DeftNetJointBone(bpy.types.PropertyGroup):
+    """One row of an armature's rig mapping: the bone of one canonical joint."""
+    joint: bpy.props.StringProperty(name="Joint", description="Canonical joint")
+    bone: bpy.props.StringProperty(
+        name="Bone", update=_bone_edited,
+        description="Bone whose head is this joint; empty finds it from the rig's structure")
+    confidence: bpy.props.FloatProperty(name="Confidence", min=0.0, max=1.0, subtype='FACTOR',
+                                        description="How sure the automatic mapping was")
+    guessed: bpy.props.BoolProperty(name="Guessed",
+                                    description="Filled without the rig's structure to back it")
+
+
 class DeftNetObjectSettings(bpy.types.PropertyGroup):
-    foot_bone: bpy.props.StringProperty(
-        name="Right Foot", default="",
-        description="Right foot (ankle) bone; empty finds it by name on common rigs")
+    mapping: bpy.props.CollectionProperty(type=DeftNetJointBone)
+    mapping_index: bpy.props.IntProperty(name="Active Joint", default=0, min=0)
+    mapping_confidence: bpy.props.StringProperty(
+        name="Mapping Confidence", default="",
+        description="high, medium or low (found automatically), preset or edited")
 
 
 def _ghosts_changed(self, context):
@@ -90,7 +109,7 @@ class DeftNetSceneSettings(bpy.types.PropertyGroup):
     ghosts: bpy.props.PointerProperty(type=DeftNetGhostSettings)
 
 
-classes = (DeftNetObjectSettings, DeftNetGhostSettings, DeftNetSceneSettings)
+classes = (DeftNetJointBone, DeftNetObjectSettings, DeftNetGhostSettings, DeftNetSceneSettings)
 
 
 def register():

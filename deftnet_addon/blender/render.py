@@ -101,30 +101,31 @@ def check_output(path):
 
 
 # ---- the motions of the rows ----------------------------------------------------------------
-def _world(obj, motion):
-    return transform_points(np.array(obj.matrix_world), canonical_positions(motion))
+def _world(obj, motion, mapping):
+    return transform_points(np.array(obj.matrix_world), canonical_positions(motion, mapping))
 
 
-def _contacts_of(obj, action):
+def _contacts_of(obj, action, mapping):
     found = markers.get_contacts(action)
     if len(found) >= 2:
         return found
     try:
-        settings = getattr(obj, "deftnet", None)          # absent when not registered (scripts)
-        return pipeline.detect(obj, action, settings.foot_bone if settings else "")
+        return pipeline.detect(obj, action, mapping)
     except Exception:                                  # detection is a convenience here
         return found
 
 
-def build_rows(obj, action, rows, frames=None, start=None):
+def build_rows(obj, action, rows, frames=None, start=None, mapping=None):
     """``(frames, start, {row: (poses (C, J, 3) world, contact cells (C,) bool)}, fps,
-    {forecast row: MPJPE (C,) in mm against the action})``."""
+    {forecast row: MPJPE (C,) in mm against the action})``; joints from the armature's rig
+    mapping, or ``mapping`` ({joint: bone})."""
     motion, _ = anim_io.read_motion(obj, action)
-    base = _world(obj, motion)                         # raises MappingError
+    mapping = pipeline.rig_mapping(obj, mapping)       # raises MappingError
+    base = _world(obj, motion, mapping)
     first = int(round(motion.frame_start))
     last = first + len(base) - 1
     fps = motion.fps
-    contacts = _contacts_of(obj, action)
+    contacts = _contacts_of(obj, action, mapping)
     series = {}                                        # row -> (first frame, positions, contacts)
     for row in rows:
         if row in ("original", "ground_truth"):
@@ -137,14 +138,15 @@ def build_rows(obj, action, rows, frames=None, start=None):
             res = core_retime.retime_motion(motion, contacts, period,
                                             root=pipeline.root_index(motion),
                                             up=pipeline.armature_up(obj))
-            series[row] = (int(res.motion.frame_start), _world(obj, res.motion), res.contacts)
+            series[row] = (int(res.motion.frame_start), _world(obj, res.motion, mapping),
+                           res.contacts)
     lo = max([f0 for f0, _, _ in series.values()] + [first])
     hi = min([f0 + len(pos) - 1 for f0, pos, _ in series.values()] + [last])
     predicted = [r for r in rows if r in PREDICTED]
     preds = {}
     if predicted:
         predictor = ghosts.get_predictor(ghosts._threads())
-        data = ghosts.ActionData(obj, action, predictor)
+        data = ghosts.ActionData(obj, action, predictor, mapping)
         need = {}
         for model in predicted:
             if model in data.failed:
@@ -274,11 +276,12 @@ def _remove_scene(scene, keep_images):
 
 
 def render_grid(obj, action, path, rows="ground_truth,histrep,deftnet", frames=None,
-                start=None, progress=None):
+                start=None, progress=None, mapping=None):
     """Render the grid of ``rows`` x ``frames`` of armature ``obj``'s ``action`` to PNG ``path``.
 
     frames: column frames (None chooses them); start: last observed frame of the forecasts
-    (default: just before the first column, or mid-action). Returns a :class:`GridResult`.
+    (default: just before the first column, or mid-action); mapping: {joint: bone} instead
+    of the armature's rig mapping. Returns a :class:`GridResult`.
     Raises GridError, MappingError or AnimIOError with a clear message, before touching
     anything.
     """
@@ -290,7 +293,8 @@ def render_grid(obj, action, path, rows="ground_truth,histrep,deftnet", frames=N
     check_output(path)
     if action is None:
         obj, action = anim_io.armature_action(obj)
-    frames, start, cells, fps, errors = build_rows(obj, action, rows, parse_frames(frames), start)
+    frames, start, cells, fps, errors = build_rows(obj, action, rows, parse_frames(frames), start,
+                                                   mapping)
     report(0.3)
     allposes = np.concatenate([p for p, _ in cells.values()])
     height = preview.figure_height(allposes)

@@ -22,17 +22,24 @@ from dataclasses import dataclass
 import numpy as np
 
 from .motion import joint_positions
-from .skeleton import CANONICAL_JOINTS, map_bones
+from .rig_mapping import map_motion
+from .skeleton import CANONICAL_JOINTS, MappingError
 
 _J = {name: i for i, name in enumerate(CANONICAL_JOINTS)}
 
 
-def canonical_positions(motion, override=None):
+def canonical_positions(motion, mapping=None):
     """World (armature-space) positions (F, 19, 3) of the canonical joints of ``motion``.
 
-    Raises :class:`~.skeleton.MappingError` naming the joints that cannot be mapped.
+    mapping: {joint: bone name}; by default found from the skeleton
+    (:func:`~.rig_mapping.map_motion`). Raises :class:`~.skeleton.MappingError` when the rig
+    cannot be mapped or the mapping names a bone the motion lacks.
     """
-    _, mapping = map_bones(motion.bone_names, override)
+    if mapping is None:
+        mapping = map_motion(motion).bones
+    missing = [j for j in CANONICAL_JOINTS if mapping.get(j) not in motion.bone_names]
+    if missing:
+        raise MappingError("mapping has no bone of this rig for: " + ", ".join(missing))
     idx = [motion.bone_index(mapping[j]) for j in CANONICAL_JOINTS]
     return joint_positions(motion)[:, idx]
 

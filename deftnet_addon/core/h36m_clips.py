@@ -20,9 +20,16 @@ from .mocap import Clip, right_foot_contacts
 from .motion import joint_positions
 from .period import period_from_contacts
 from .retime import resolve_period, retime_motion
+from .skeleton import map_bones
 
 RAW_FPS = 50.0
 MODEL_FPS = 25.0
+
+
+def _mapping(motion):
+    """Canonical joints of the H3.6M skeleton by its fixed joint names: its zero-rotation
+    pose is not a human pose, so it cannot be mapped from structure."""
+    return map_bones(motion.bone_names)[1]
 
 
 def _contacts(rows, skeleton, anchors, key):
@@ -30,7 +37,8 @@ def _contacts(rows, skeleton, anchors, key):
     if key in anchors:
         period, frames = anchors[key]
         return np.unique(np.asarray(frames, np.float64)), float(period), "anchors"
-    world = canonical_positions(h36m.to_motion(rows, skeleton, RAW_FPS, zero_root=False))
+    motion = h36m.to_motion(rows, skeleton, RAW_FPS, zero_root=False)
+    world = canonical_positions(motion, _mapping(motion))
     contacts = right_foot_contacts(world, RAW_FPS).astype(np.float64)
     return contacts, (resolve_period(contacts) if len(contacts) >= 2 else None), "contacts"
 
@@ -55,7 +63,7 @@ def load_clip(path, skeleton, key, anchors=None, retimed=False, joints=h36m_layo
         period = period_from_contacts(contacts, RAW_FPS, MODEL_FPS) if len(contacts) >= 2 \
             else np.nan
     if joints == CANONICAL_SKELETON:
-        pos, full = canonical_positions(motion), None
+        pos, full = canonical_positions(motion, _mapping(motion)), None
     elif joints == h36m_layout.SKELETON:
         pos = h36m_layout.joints22(full)
     else:

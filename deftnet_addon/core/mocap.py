@@ -17,6 +17,8 @@ from .contacts import detect_contacts
 from .features import canonical_positions, resample, world_to_yup_mm
 from .period import estimate_period, period_from_contacts
 from .retime import resolve_period, retime_motion
+from .rig_mapping import map_motion
+from .rig_presets import fit_preset
 from .skeleton import CANONICAL_JOINTS
 
 _J = {name: i for i, name in enumerate(CANONICAL_JOINTS)}
@@ -46,13 +48,20 @@ def right_foot_contacts(positions, fps, up=(0.0, 1.0, 0.0)):
                                       fps, up=up, leg_length=leg), dtype=np.int64)
 
 
-def load_bvh_clip(path, model_fps=25.0, retimed=False, unit_to_mm=10.0):
+def load_bvh_clip(path, model_fps=25.0, retimed=False, unit_to_mm=10.0, mapping=None):
     """Read a Y-up BVH into a :class:`Clip` (re-timed on detected contacts if ``retimed``).
 
-    Raises ValueError when a re-timed clip is asked for and fewer than two contacts exist.
+    mapping: {joint: bone} (a preset: bones matched ignoring case and namespace), by default
+    found from the skeleton. Raises ValueError when a
+    re-timed clip is asked for and fewer than two contacts exist, MappingError (a ValueError)
+    when the rig cannot be mapped.
     """
     motion = read_bvh(path)
-    world = canonical_positions(motion)
+    if mapping is None:
+        mapping = map_motion(motion).bones
+    else:
+        mapping = fit_preset(mapping, motion.bone_names)
+    world = canonical_positions(motion, mapping)
     contacts = right_foot_contacts(world, motion.fps)
     name = os.path.basename(path)
     if retimed:
@@ -61,7 +70,7 @@ def load_bvh_clip(path, model_fps=25.0, retimed=False, unit_to_mm=10.0):
         period_src = resolve_period(contacts.astype(np.float64))
         result = retime_motion(motion, contacts.astype(np.float64), period_src,
                                up=(0.0, 1.0, 0.0))
-        world = canonical_positions(result.motion)
+        world = canonical_positions(result.motion, mapping)
         contacts = np.asarray(result.contacts, np.float64) - result.contacts[0]
         period, source = period_src * model_fps / motion.fps, "retimed"
     else:

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .motion import joint_positions
 from .rig_names import name_info
 from .skeleton import CANONICAL_JOINTS, MappingError
 
@@ -451,7 +452,6 @@ def map_poses(names, parents, poses, deform=None) -> RigMapping:
 def map_motion(motion) -> RigMapping:
     """Mapping of a :class:`~.motion.Motion`'s skeleton from its rest pose and three of its
     frames (first, middle, last): the most confident of them."""
-    from .motion import joint_positions
     rest_heads = motion.rest[:, :3, 3]
     rest_tails = rest_heads + motion.rest[:, :3, 1] * motion.lengths[:, None]
     frames = np.unique(np.linspace(0, motion.num_frames - 1, 3).astype(np.int64))
