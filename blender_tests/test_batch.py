@@ -3,6 +3,7 @@ report, exit codes, progress lines, bad inputs that do not stop the batch, and o
 that hold the untouched source action next to the periodic one."""
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -22,7 +23,18 @@ with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as _fh:
 BVH = os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_normal_001.bvh")
 needs_mocap = pytest.mark.skipif(not os.path.isfile(BVH), reason=f"shared mocap not found at {MOCAP}")
 FIELDS = {"input", "ok", "error", "armature", "source_action", "action", "fps", "contacts",
-          "cycle_lengths", "period", "frames", "output"}
+          "cycle_lengths", "period", "frames", "output", "mapping", "mapping_confidence"}
+CC_BVH = os.path.join(MOCAP, "cmu_cc", "007_02.bvh")
+# CMU's original joint names in place of the Reallusion ones (the rest keep theirs)
+CMU_ORIGINAL = {"CC_Base_Hip": "Hips", "CC_Base_Pelvis": "Pelvis", "CC_Base_Waist": "lowerback",
+                "CC_Base_Spine01": "Chest", "CC_Base_Spine02": "Chest2",
+                "CC_Base_NeckTwist01": "lowerneck", "CC_Base_NeckTwist02": "Neck",
+                "CC_Base_Head": "Head"}
+for _s, _side in (("L", "Left"), ("R", "Right")):
+    for _cc, _cmu in (("Thigh", "Hip"), ("Calf", "Knee"), ("Foot", "Ankle"), ("ToeBase", "Toe"),
+                      ("Clavicle", "Collar"), ("Upperarm", "Shoulder"), ("Forearm", "Elbow"),
+                      ("Hand", "Wrist")):
+        CMU_ORIGINAL[f"CC_Base_{_s}_{_cc}"] = _side + _cmu
 
 
 def run_batch(tmp_path, *args, report=True):
@@ -242,3 +254,60 @@ def test_in_blender_run_uses_the_installed_extension(empty_scene, tmp_path, caps
     (entry,) = json.loads(report.read_text())["results"]
     assert entry["ok"] and entry["period"] == 28.0
     bpy.ops.wm.read_homefile(use_empty=True)
+
+
+def write_cmu_original_bvh(path):
+    """A shared CMU clip with its joints renamed to CMU's original naming."""
+    with open(CC_BVH) as fh:
+        text = fh.read()
+    head, _, motion = text.partition("MOTION")
+    for old, new in CMU_ORIGINAL.items():
+        head = re.sub(rf"(ROOT|JOINT) {old}\b", rf"\1 {new}", head)
+    path.write_text(head + "MOTION" + motion)
+    return path
+
+
+@pytest.mark.skipif(not os.path.isfile(CC_BVH), reason=f"shared mocap not found at {MOCAP}")
+def test_cmu_original_naming_is_mapped_by_structure_and_detected(tmp_path):
+    bvh_path = write_cmu_original_bvh(tmp_path / "cmu_original_07_02.bvh")
+    skeleton = installed("core.skeleton")
+    with pytest.raises(skeleton.MappingError):            # exact-name profiles do not fit
+        skeleton.map_bones(list(CMU_ORIGINAL.values()))
+    code, report, out = run_batch(tmp_path, bvh_path, "--output-dir", tmp_path / "out",
+                                  "--detect")
+    assert code == 0, out
+    (entry,) = report["results"]
+    assert entry["ok"] and len(entry["contacts"]) >= 3, entry
+    assert entry["mapping_confidence"] == "high"
+    assert {j: entry["mapping"][j] for j in ("hips", "spine", "chest", "neck", "head")} == {
+        "hips": "Pelvis", "spine": "lowerback", "chest": "Chest2", "neck": "lowerneck",
+        "head": "Head"}
+    for side, name in (("l", "Left"), ("r", "Right")):
+        assert [entry["mapping"][f"{j}_{side}"] for j in ("shoulder", "elbow", "wrist", "hip",
+                                                          "knee", "ankle", "toe")] == \
+            [name + j for j in ("Shoulder", "Elbow", "Wrist", "Hip", "Knee", "Ankle", "Toe")]
+    # the same contacts as the clip under its original Reallusion names
+    code, original, out = run_batch(tmp_path, CC_BVH, "--output-dir", tmp_path / "out2",
+                                    "--detect")
+    assert code == 0, out
+    assert original["results"][0]["contacts"] == entry["contacts"]
+
+
+@pytest.mark.skipif(not os.path.isfile(CC_BVH), reason=f"shared mocap not found at {MOCAP}")
+def test_mapping_option_is_used_and_reported(tmp_path):
+    bvh_path = write_cmu_original_bvh(tmp_path / "cmu_original_07_02.bvh")
+    preset = os.path.join(ROOT, "deftnet_addon", "presets", "cmu_original.json")
+    code, report, out = run_batch(tmp_path, bvh_path, "--output-dir", tmp_path / "out",
+                                  "--detect", "--mapping", preset)
+    assert code == 0, out
+    (entry,) = report["results"]
+    with open(preset) as fh:
+        assert entry["mapping"] == json.load(fh)["joints"]
+    assert entry["mapping_confidence"] == "preset"
+    unreal = os.path.join(ROOT, "deftnet_addon", "presets", "unreal_ue4.json")
+    code, report, out = run_batch(tmp_path, bvh_path, "--output-dir", tmp_path / "out3",
+                                  "--detect", "--mapping", unreal)
+    assert code == 1 and "does not have: hips ('pelvis')" in report["results"][0]["error"]
+    code, _, out = run_batch(tmp_path, bvh_path, "--output-dir", tmp_path / "out4",
+                             "--mapping", tmp_path / "none.json", report=False)
+    assert code == 1 and "error: cannot read mapping file" in out

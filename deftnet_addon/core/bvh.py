@@ -62,11 +62,25 @@ def _parse_hierarchy(tokens):
     raise BVHError("no MOTION section")
 
 
+def _head_and_frames(fh, frames):
+    """The text of an open BVH file up to its first ``frames`` motion lines."""
+    lines, after = [], None
+    for line in fh:
+        lines.append(line)
+        if after is None and line.strip().upper().startswith("MOTION"):
+            after = 0
+        elif after is not None:
+            after += 1
+            if after >= 2 + frames:               # "Frames:", "Frame Time:", the frames
+                break
+    return "".join(lines)
+
+
 def read_bvh(path, max_frames=None):
     """Read a BVH file into a Motion (fps from ``Frame Time``, file units and axes);
     ``max_frames``: only the first frames (e.g. 1 to look at the skeleton in a pose)."""
     with open(path, "r", encoding="utf-8", errors="replace") as fh:
-        text = fh.read()
+        text = fh.read() if max_frames is None else _head_and_frames(fh, int(max_frames))
     head, sep, _ = text.partition("MOTION")
     if not sep:
         raise BVHError(f"{path}: no MOTION section")

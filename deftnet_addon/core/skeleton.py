@@ -1,9 +1,10 @@
-"""The canonical skeleton the models use, and bone-name mapping from common rigs.
+"""The canonical skeleton the models use, and exact bone-name profiles of common rigs.
 
 Each canonical joint is the *head* of one bone of the source rig. Rig profiles list the
 bone names per joint; :func:`map_bones` picks the profile that explains the most joints
 (case-insensitive, ignoring namespace prefixes such as ``mixamorig:``) and applies a
-user override on top.
+user override on top. It serves skeletons with fixed names (Human3.6M) and checks; any
+other rig is mapped from its structure by :mod:`.rig_mapping`.
 """
 import re
 
@@ -137,16 +138,3 @@ def map_bones(bone_names, override=None, joints=CANONICAL_JOINTS):
     if missing:
         raise MappingError("rig cannot be mapped, missing joints: " + ", ".join(missing))
     return best_name or "override", {j: best[j] for j in joints}
-
-
-def find_bone(bone_names, joint, override=None):
-    """Name of the rig bone for one canonical ``joint`` (``override`` wins if given)."""
-    if override:
-        if override not in bone_names:
-            raise MappingError(f"bone {override!r} not found in the armature")
-        return override
-    try:
-        return map_bones(bone_names, joints=(joint,))[1][joint]
-    except MappingError:
-        raise MappingError(f"no bone for the {joint!r} joint found by name on this rig; "
-                           "set the bone by hand") from None
