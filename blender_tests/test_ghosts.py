@@ -227,7 +227,7 @@ def test_bad_input_is_reported_and_scene_unchanged(walker):
     bpy.ops.object.mode_set(mode='OBJECT')
     odd.animation_data_create().action = arm.animation_data.action
     n_objects = len(bpy.data.objects)
-    with pytest.raises(RuntimeError, match="missing joints"):
+    with pytest.raises(RuntimeError, match="not a biped: found 1 limb chain end.*missing"):
         bpy.ops.deftnet.show_ghosts('EXEC_DEFAULT')
     assert ghosts.COLLECTION not in bpy.data.collections
     assert len(bpy.data.objects) == n_objects

@@ -201,10 +201,14 @@ def _open(name):
 
 @pytest.mark.parametrize("name", sorted(f for f in os.listdir(SAMPLE_RIGS) if f.endswith(".blend")))
 def test_sample_rigs_map_high(name):
+    """High confidence, and the exact-name profiles' joints, except that the chest is always
+    the bone the clavicles hang from (those profiles took Mixamo's Spine1 by a tie)."""
     obj = _open(name)
     found = pipeline.auto_mapping(obj)
     assert found.overall == "high", found.notes
-    assert found.bones == skeleton.map_bones(obj.data.bones.keys())[1]
+    expected = skeleton.map_bones(obj.data.bones.keys())[1]
+    expected["chest"] = obj.data.bones[found.bones["shoulder_l"]].parent.parent.name
+    assert found.bones == expected
 
 
 def test_edited_row_is_what_detection_uses(tmp_path):
