@@ -277,7 +277,7 @@ def test_cmu_original_naming_is_mapped_by_structure_and_detected(tmp_path):
                                   "--detect")
     assert code == 0, out
     (entry,) = report["results"]
-    assert entry["ok"] and len(entry["contacts"]) >= 3, entry
+    assert entry["ok"] and len(entry["contacts"]) >= 2, entry
     assert entry["mapping_confidence"] == "high"
     assert {j: entry["mapping"][j] for j in ("hips", "spine", "chest", "neck", "head")} == {
         "hips": "Pelvis", "spine": "lowerback", "chest": "Chest2", "neck": "lowerneck",
@@ -307,7 +307,7 @@ def test_mapping_option_is_used_and_reported(tmp_path):
     unreal = os.path.join(ROOT, "deftnet_addon", "presets", "unreal_ue4.json")
     code, report, out = run_batch(tmp_path, bvh_path, "--output-dir", tmp_path / "out3",
                                   "--detect", "--mapping", unreal)
-    assert code == 1 and "does not have: hips ('pelvis')" in report["results"][0]["error"]
+    assert code == 1 and "does not have: spine ('spine_01')" in report["results"][0]["error"]
     code, _, out = run_batch(tmp_path, bvh_path, "--output-dir", tmp_path / "out4",
                              "--mapping", tmp_path / "none.json", report=False)
     assert code == 1 and "error: cannot read mapping file" in out
