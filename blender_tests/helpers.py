@@ -1,6 +1,7 @@
 """Shared helpers of the test suite: the installed package, data locations, scene set-up."""
 import importlib
 import os
+import re
 
 import bpy
 import numpy as np
@@ -10,6 +11,28 @@ PKG = "bl_ext.user_default.deftnet"
 SAMPLE_RIGS = os.path.join(ROOT, "sample_rigs")
 MOCAP = os.environ.get("DEFTNET_MOCAP",
                        os.path.join(os.path.dirname(ROOT), "shared", "data", "mocap"))
+
+# CMU's original joint names in place of the Reallusion ones of the shared CMU clips
+CMU_ORIGINAL = {"CC_Base_Hip": "Hips", "CC_Base_Pelvis": "Pelvis", "CC_Base_Waist": "lowerback",
+                "CC_Base_Spine01": "Chest", "CC_Base_Spine02": "Chest2",
+                "CC_Base_NeckTwist01": "lowerneck", "CC_Base_NeckTwist02": "Neck",
+                "CC_Base_Head": "Head"}
+for _s, _side in (("L", "Left"), ("R", "Right")):
+    for _cc, _cmu in (("Thigh", "Hip"), ("Calf", "Knee"), ("Foot", "Ankle"), ("ToeBase", "Toe"),
+                      ("Clavicle", "Collar"), ("Upperarm", "Shoulder"), ("Forearm", "Elbow"),
+                      ("Hand", "Wrist")):
+        CMU_ORIGINAL[f"CC_Base_{_s}_{_cc}"] = _side + _cmu
+
+
+def write_cmu_original_bvh(source, path):
+    """Copy of the shared CMU clip ``source`` with its joints renamed to CMU's original names."""
+    with open(source) as fh:
+        text = fh.read()
+    head, _, motion = text.partition("MOTION")
+    for old, new in CMU_ORIGINAL.items():
+        head = re.sub(rf"(ROOT|JOINT) {old}\b", rf"\1 {new}", head)
+    path.write_text(head + "MOTION" + motion)
+    return path
 
 
 def installed(name=""):

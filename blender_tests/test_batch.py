@@ -3,7 +3,6 @@ report, exit codes, progress lines, bad inputs that do not stop the batch, and o
 that hold the untouched source action next to the periodic one."""
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -12,7 +11,8 @@ import bpy
 import numpy as np
 import pytest
 
-from helpers import MOCAP, ROOT, SAMPLE_RIGS, action_keys, installed
+from helpers import (CMU_ORIGINAL, MOCAP, ROOT, SAMPLE_RIGS, action_keys, installed,
+                     write_cmu_original_bvh)
 
 anim_io = installed("blender.anim_io")
 markers = installed("blender.markers")
@@ -25,16 +25,6 @@ needs_mocap = pytest.mark.skipif(not os.path.isfile(BVH), reason=f"shared mocap 
 FIELDS = {"input", "ok", "error", "armature", "source_action", "action", "fps", "contacts",
           "cycle_lengths", "period", "frames", "output", "mapping", "mapping_confidence"}
 CC_BVH = os.path.join(MOCAP, "cmu_cc", "007_02.bvh")
-# CMU's original joint names in place of the Reallusion ones (the rest keep theirs)
-CMU_ORIGINAL = {"CC_Base_Hip": "Hips", "CC_Base_Pelvis": "Pelvis", "CC_Base_Waist": "lowerback",
-                "CC_Base_Spine01": "Chest", "CC_Base_Spine02": "Chest2",
-                "CC_Base_NeckTwist01": "lowerneck", "CC_Base_NeckTwist02": "Neck",
-                "CC_Base_Head": "Head"}
-for _s, _side in (("L", "Left"), ("R", "Right")):
-    for _cc, _cmu in (("Thigh", "Hip"), ("Calf", "Knee"), ("Foot", "Ankle"), ("ToeBase", "Toe"),
-                      ("Clavicle", "Collar"), ("Upperarm", "Shoulder"), ("Forearm", "Elbow"),
-                      ("Hand", "Wrist")):
-        CMU_ORIGINAL[f"CC_Base_{_s}_{_cc}"] = _side + _cmu
 
 
 def run_batch(tmp_path, *args, report=True):
@@ -256,20 +246,9 @@ def test_in_blender_run_uses_the_installed_extension(empty_scene, tmp_path, caps
     bpy.ops.wm.read_homefile(use_empty=True)
 
 
-def write_cmu_original_bvh(path):
-    """A shared CMU clip with its joints renamed to CMU's original naming."""
-    with open(CC_BVH) as fh:
-        text = fh.read()
-    head, _, motion = text.partition("MOTION")
-    for old, new in CMU_ORIGINAL.items():
-        head = re.sub(rf"(ROOT|JOINT) {old}\b", rf"\1 {new}", head)
-    path.write_text(head + "MOTION" + motion)
-    return path
-
-
 @pytest.mark.skipif(not os.path.isfile(CC_BVH), reason=f"shared mocap not found at {MOCAP}")
 def test_cmu_original_naming_is_mapped_by_structure_and_detected(tmp_path):
-    bvh_path = write_cmu_original_bvh(tmp_path / "cmu_original_07_02.bvh")
+    bvh_path = write_cmu_original_bvh(CC_BVH, tmp_path / "cmu_original_07_02.bvh")
     skeleton = installed("core.skeleton")
     with pytest.raises(skeleton.MappingError):            # exact-name profiles do not fit
         skeleton.map_bones(list(CMU_ORIGINAL.values()))
@@ -295,7 +274,7 @@ def test_cmu_original_naming_is_mapped_by_structure_and_detected(tmp_path):
 
 @pytest.mark.skipif(not os.path.isfile(CC_BVH), reason=f"shared mocap not found at {MOCAP}")
 def test_mapping_option_is_used_and_reported(tmp_path):
-    bvh_path = write_cmu_original_bvh(tmp_path / "cmu_original_07_02.bvh")
+    bvh_path = write_cmu_original_bvh(CC_BVH, tmp_path / "cmu_original_07_02.bvh")
     preset = os.path.join(ROOT, "deftnet_addon", "presets", "cmu_original.json")
     code, report, out = run_batch(tmp_path, bvh_path, "--output-dir", tmp_path / "out",
                                   "--detect", "--mapping", preset)

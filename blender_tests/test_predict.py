@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
-from helpers import MOCAP, installed
+from helpers import MOCAP, installed, write_cmu_original_bvh
 
 predict = installed("core.predict")
 features = installed("core.features")
@@ -395,6 +395,32 @@ def test_evaluate_refuses_clips_too_short_for_any_window(tmp_path):
     with pytest.raises(SystemExit) as exc:
         evaluate.main(common + ["--models", "histrep,deftnet"])
     assert "no original window" in str(exc.value) and "drop deftnet" in str(exc.value)
+
+
+@needs_mocap
+def test_evaluate_maps_cmu_original_naming_and_takes_a_mapping(tmp_path):
+    """A clip renamed to CMU's original joint names scores exactly as under its own names,
+    mapped from structure or with ``--mapping``; a preset that does not fit skips the clip."""
+    source = os.path.join(MOCAP, "cmu_cc", "003_01.bvh")
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    write_cmu_original_bvh(source, tmp_path / "a" / "renamed.bvh")
+    shutil.copy(source, tmp_path / "b" / "original.bvh")
+    evaluate = _load_evaluate()
+    common = ["--format", "bvh", "--all-files", "--threads", "1", "--models",
+              "constant_velocity"]
+    presets = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                           "deftnet_addon", "presets")
+    original = evaluate.main(common + ["--data", str(tmp_path / "b")])
+    renamed = evaluate.main(common + ["--data", str(tmp_path / "a")])
+    preset = evaluate.main(common + ["--data", str(tmp_path / "a"), "--mapping",
+                                     os.path.join(presets, "cmu_original.json")])
+    assert original["windows"] > 0
+    assert renamed["mpjpe_mm"] == original["mpjpe_mm"] == preset["mpjpe_mm"]
+    assert "cmu_original.json" in preset["protocol"]
+    with pytest.raises(SystemExit, match="no original window"):
+        evaluate.main(common + ["--data", str(tmp_path / "a"), "--mapping",
+                                os.path.join(presets, "smpl.json")])
 
 
 def test_evaluate_bad_input_is_one_line_and_exit_1(tmp_path):

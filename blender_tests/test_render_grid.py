@@ -136,6 +136,13 @@ def test_script_renders_bvh_and_fails_cleanly(tmp_path):
     assert proc.returncode == 1 and "not found" in proc.stderr
     proc = _script(WALK, "--output", str(out), "--rows", "nonsense")
     assert proc.returncode == 2 and "unknown row" in proc.stderr
+    presets = os.path.join(ROOT, "deftnet_addon", "presets")
+    proc = _script(WALK, "--output", str(out), "--mapping", os.path.join(presets, "smpl.json"))
+    assert proc.returncode == 1 and "does not have: hips ('Pelvis')" in proc.stderr
+    out.unlink()
+    proc = _script(WALK, "--output", str(out), "--frames", "40,50",
+                   "--mapping", os.path.join(presets, "bandai_namco.json"))
+    assert proc.returncode == 0 and out.is_file(), proc.stdout + proc.stderr
     if not models_shipped():
         proc = _script(WALK, "--output", str(out), "--rows", "ground_truth,deftnet")
         assert proc.returncode == 1
