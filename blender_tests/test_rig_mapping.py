@@ -118,7 +118,8 @@ def test_preset_round_trip_and_namespace_tolerant_fit(tmp_path):
     assert name == "my rig" and joints == rig.truth
     renamed = [n.replace("mixamorig:", "Armature|mixamorig1:") for n in rig.names]
     fitted = rig_presets.fit_preset(joints, renamed)
-    assert fitted == {j: b.replace("mixamorig:", "Armature|mixamorig1:") for j, b in rig.truth.items()}
+    assert fitted == {j: b.replace("mixamorig:", "Armature|mixamorig1:")
+                      for j, b in rig.truth.items()}
 
 
 def test_bad_presets_say_what_is_wrong(tmp_path):

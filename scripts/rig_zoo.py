@@ -156,7 +156,8 @@ def _limbs(b, spec, side_fmt, s, hips, chest, truth):
     if spec.get("hip_offset"):           # CMU: a bone from the pelvis centre to the hip joint
         parent = b.add(side_fmt("hip_offset", s), hips, (0, 0, 1.0), leg["hip"])
     if spec.get("pelvis_side"):          # Blender metarig: pelvis.L beside the thigh
-        b.add(side_fmt("pelvis_side", s), hips, (0, 0, 1.0), leg["hip"] * [1.4, 1, 1.1] + [0, .1, 0])
+        b.add(side_fmt("pelvis_side", s), hips, (0, 0, 1.0),
+              leg["hip"] * [1.4, 1, 1.1] + [0, 0.1, 0])
     pts = [leg[k] for k in ("hip", "knee", "ankle", "toe", "toe_tip")]
     chain = _chain(b, [side_fmt(k, s) for k in ("thigh", "shin", "foot", "toe")], parent, pts,
                    twist, twist_name)
@@ -338,11 +339,6 @@ def zoo_rig(spec):
     rig.heads = rig.heads @ m.T
     rig.tails = rig.tails @ m.T
     return rig
-
-
-def zoo():
-    """Every convention's rig."""
-    return [zoo_rig(spec) for spec in CONVENTIONS]
 
 
 def anonymised(rig, seed=0):

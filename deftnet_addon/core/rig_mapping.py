@@ -5,16 +5,19 @@ Input: bone names, parent indices and head/tail positions of one pose in armatur
 
 1. *Ignore extras*: twist, finger, face, IK/pole/control and end bones (by name, see
    :mod:`.rig_names`; with ``DEF-`` bones present only those; non-deforming bones when the
-   deform flags are known), and leaf bones floating far from their parent (IK targets, poles). Each remaining bone's parent is its nearest kept ancestor.
+   deform flags are known), and leaf bones floating far from their parent (IK targets,
+   poles). Each remaining bone's parent is its nearest kept ancestor.
 2. *Limb ends*: at every branching bone, single leaf bones and child subtrees reaching less
-   than 12 % of the rig's size (fingers, face, toes, heels) are collapsed; a biped then has exactly five ends.
+   than 12 % of the rig's size (fingers, face, toes, heels) are collapsed; a biped then has
+   exactly five ends.
 3. *Topology*: the ends whose common ancestor holds three of them are the upper body (arms
    and head); the other two are the legs. Of the upper three, the head continues the
    hips->chest direction.
-4. *Axes*: up = hips -> head; forward = the toes' direction from the ankles (horizontal
-   part); left = up x forward. Left/right chains are told apart by that axis; side tokens in
+4. *Axes*: up = hips -> head; forward = across the two hip joints, signed by where the toes
+   point from the ankles; left = up x forward. Left/right chains are told apart by that axis; side tokens in
    the names decide when they are unanimous.
-5. *Joints on chains*: ankle = where the leg turns from down to forward, toe = the next bone;
+5. *Joints on chains*: ankle = where the leg turns sharply into a shorter foot, toe = the
+   next bone;
    hip and knee, shoulder and elbow = the split whose bone lengths fit a human limb
    (clavicles and hip-offset bones are skipped); hips = the legs' common ancestor, chest =
    the upper body's, spine = the first bone above the body root towards the chest, neck =
@@ -297,7 +300,8 @@ def map_rig(names, parents, heads, tails=None, deform=None) -> RigMapping:
 
     names (B), parents (B,) with -1 for roots, heads/tails (B, 3) of one pose in armature
     space (tails default to the heads); deform (B,) bool: the deforming bones, when known
-    (controls and mechanism bones do not deform). Raises :class:`~.skeleton.MappingError` with what was
+    (controls and mechanism bones do not deform). Raises :class:`~.skeleton.MappingError`
+    with what was
     found and what is missing when the rig is not a biped.
     """
     tree = _Tree(names, parents, heads, tails, deform)
