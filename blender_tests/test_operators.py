@@ -14,7 +14,7 @@ pipeline = installed("blender.pipeline")
 BVH = os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_normal_001.bvh")
 needs_mocap = pytest.mark.skipif(not os.path.isfile(BVH), reason=f"shared mocap not found at {MOCAP}")
 DATA_CHANGING = ["mark_contact", "remove_contact", "clear_contacts", "detect_contacts", "retime",
-                 "show_ghosts", "clear_ghosts"]
+                 "show_ghosts", "clear_ghosts", "auto_map", "load_mapping"]
 NEED_ARMATURE = [name for name in DATA_CHANGING if name != "clear_ghosts"]
 
 

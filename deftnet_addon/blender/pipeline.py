@@ -90,13 +90,13 @@ def rig_mapping(obj, mapping=None, joints=CANONICAL_JOINTS):
 
 
 def mapping_confidence(obj, mapping=None):
-    """How the full mapping of ``obj`` came about: 'preset' (``mapping`` names every joint),
-    the table's state when it is complete ('high'/'medium'/'low'/'preset'/'edited'), else
-    the automatic mapping's confidence."""
-    if mapping is not None and all(mapping.get(j) for j in CANONICAL_JOINTS):
-        return "preset"
+    """How the mapping of ``obj`` came about: 'preset' (``mapping`` names every joint),
+    'edited' (it names some), the table's state when it is complete ('high', 'medium',
+    'low', 'preset', 'edited'), else the automatic mapping's confidence."""
+    if mapping:
+        return "preset" if all(mapping.get(j) for j in CANONICAL_JOINTS) else "edited"
     settings = getattr(obj, "deftnet", None)
-    if not mapping and len(stored_mapping(obj)) == len(CANONICAL_JOINTS) and settings is not None:
+    if settings is not None and len(stored_mapping(obj)) == len(CANONICAL_JOINTS):
         return settings.mapping_confidence or "edited"
     return auto_mapping(obj).overall
 

@@ -23,7 +23,7 @@ _EXTRA_TOKENS = {
     "index", "middle", "mid", "ring", "pinky", "little", "metacarpal", "carpal", "eye",
     "jaw", "tongue", "teeth", "tooth", "brow", "lid", "lip", "cheek", "nose", "ear", "mouth",
     "face", "facial", "hair", "breast", "ribs", "weapon", "prop", "attach", "socket", "heel",
-    "bigtoe", "smalltoe", "big", "small", "pole", "vis", "ponytail", "skirt", "cape", "tail",
+    "bigtoe", "smalltoe", "big", "small", "vis", "ponytail", "skirt", "cape", "tail",
     "metatarsals", "metatarsal", "rot", "offset", "upperjaw", "lowerjaw"}
 # (role, pattern on the joined role tokens) in priority order; "sided" roles need a side token
 _LIMB_ROLES = (
