@@ -1,6 +1,7 @@
 """``scripts/batch_retime.py`` as a subprocess (same interpreter and bpy wheel): the JSON
 report, exit codes, progress lines, bad inputs that do not stop the batch, and output files
 that hold the untouched source action next to the periodic one."""
+import itertools
 import json
 import os
 import shutil
@@ -11,7 +12,8 @@ import bpy
 import numpy as np
 import pytest
 
-from helpers import MOCAP, ROOT, SAMPLE_RIGS, action_keys, installed
+from helpers import (CMU_ORIGINAL, MOCAP, ROOT, SAMPLE_RIGS, action_keys, installed,
+                     write_cmu_original_bvh)
 
 anim_io = installed("blender.anim_io")
 markers = installed("blender.markers")
@@ -22,14 +24,19 @@ with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as _fh:
 BVH = os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_normal_001.bvh")
 needs_mocap = pytest.mark.skipif(not os.path.isfile(BVH), reason=f"shared mocap not found at {MOCAP}")
 FIELDS = {"input", "ok", "error", "armature", "source_action", "action", "fps", "contacts",
-          "cycle_lengths", "period", "frames", "output", "contacts_file"}
+          "cycle_lengths", "period", "frames", "output", "contacts_file", "mapping",
+          "mapping_confidence"}
+CC_BVH = os.path.join(MOCAP, "cmu_cc", "007_02.bvh")
+
+
+_RUNS = itertools.count(1)
 
 
 def run_batch(tmp_path, *args, report=True):
     """Run the batch; returns ``(exit code, report or None, stdout + stderr)``."""
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"))
     cmd = [sys.executable, BATCH, *map(str, args)]
-    rep = tmp_path / "report.json"
+    rep = tmp_path / f"report-{next(_RUNS)}.json"              # a report never exists yet
     if report:
         cmd += ["--report", str(rep)]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
@@ -101,8 +108,7 @@ def test_existing_markers_are_used_unless_detect(empty_scene, tmp_path):
     code, report, out = run_batch(tmp_path, src, "--output-dir", tmp_path / "out")
     assert code == 0, out
     assert report["results"][0]["contacts"] == marked
-    code, report, out = run_batch(tmp_path, src, "--output-dir", tmp_path / "out2", "--detect",
-                                  "--overwrite")                # the report of the first run
+    code, report, out = run_batch(tmp_path, src, "--output-dir", tmp_path / "out2", "--detect")
     assert code == 0, out
     detected = report["results"][0]["contacts"]
     assert len(detected) == len(info["contacts"])
@@ -245,3 +251,49 @@ def test_in_blender_run_uses_the_installed_extension(empty_scene, tmp_path, caps
     (entry,) = json.loads(report.read_text())["results"]
     assert entry["ok"] and entry["period"] == 28.0
     bpy.ops.wm.read_homefile(use_empty=True)
+
+
+@pytest.mark.skipif(not os.path.isfile(CC_BVH), reason=f"shared mocap not found at {MOCAP}")
+def test_cmu_original_naming_is_mapped_by_structure_and_detected(tmp_path):
+    bvh_path = write_cmu_original_bvh(CC_BVH, tmp_path / "cmu_original_07_02.bvh")
+    skeleton = installed("core.skeleton")
+    with pytest.raises(skeleton.MappingError):            # exact-name profiles do not fit
+        skeleton.map_bones(list(CMU_ORIGINAL.values()))
+    code, report, out = run_batch(tmp_path, bvh_path, "--output-dir", tmp_path / "out",
+                                  "--detect")
+    assert code == 0, out
+    (entry,) = report["results"]
+    assert entry["ok"] and len(entry["contacts"]) >= 2, entry
+    assert entry["mapping_confidence"] == "high"
+    assert {j: entry["mapping"][j] for j in ("hips", "spine", "chest", "neck", "head")} == {
+        "hips": "Pelvis", "spine": "lowerback", "chest": "Chest2", "neck": "lowerneck",
+        "head": "Head"}
+    for side, name in (("l", "Left"), ("r", "Right")):
+        assert [entry["mapping"][f"{j}_{side}"] for j in ("shoulder", "elbow", "wrist", "hip",
+                                                          "knee", "ankle", "toe")] == \
+            [name + j for j in ("Shoulder", "Elbow", "Wrist", "Hip", "Knee", "Ankle", "Toe")]
+    # the same contacts as the clip under its original Reallusion names
+    code, original, out = run_batch(tmp_path, CC_BVH, "--output-dir", tmp_path / "out2",
+                                    "--detect")
+    assert code == 0, out
+    assert original["results"][0]["contacts"] == entry["contacts"]
+
+
+@pytest.mark.skipif(not os.path.isfile(CC_BVH), reason=f"shared mocap not found at {MOCAP}")
+def test_mapping_option_is_used_and_reported(tmp_path):
+    bvh_path = write_cmu_original_bvh(CC_BVH, tmp_path / "cmu_original_07_02.bvh")
+    preset = os.path.join(ROOT, "deftnet_addon", "presets", "cmu_original.json")
+    code, report, out = run_batch(tmp_path, bvh_path, "--output-dir", tmp_path / "out",
+                                  "--detect", "--mapping", preset)
+    assert code == 0, out
+    (entry,) = report["results"]
+    with open(preset) as fh:
+        assert entry["mapping"] == json.load(fh)["joints"]
+    assert entry["mapping_confidence"] == "preset"
+    unreal = os.path.join(ROOT, "deftnet_addon", "presets", "unreal_ue4.json")
+    code, report, out = run_batch(tmp_path, bvh_path, "--output-dir", tmp_path / "out3",
+                                  "--detect", "--mapping", unreal)
+    assert code == 1 and "does not have: spine ('spine_01')" in report["results"][0]["error"]
+    code, _, out = run_batch(tmp_path, bvh_path, "--output-dir", tmp_path / "out4",
+                             "--mapping", tmp_path / "none.json", report=False)
+    assert code == 1 and "error: cannot read mapping file" in out

@@ -3,11 +3,14 @@
     blender --background --python scripts/batch_retime.py -- INPUT... --output-dir DIR [options]
     python scripts/batch_retime.py INPUT... --output-dir DIR [options]      (bpy wheel)
 
-INPUT is a .blend (each of its animated armatures), a .bvh (imported with Blender's own BVH
-importer, scene frame rate taken from the file) or a folder (its .bvh and .blend files, in
-name order). For every input, DIR/<input stem>.blend is written holding the source action
-untouched (kept with a fake user) and the new periodic action ``<source>.periodic``
-(assigned to the armature, with contact markers at start + k*P and a frame range).
+INPUT is a .blend (each of its animated armatures), a .bvh, .fbx, .glb or .gltf (imported
+with Blender's own importer, scene frame rate taken from the file) or a folder (its motion
+files, in name order). Every action of each armature is retimed (or ``--action NAME``) into a
+new action ``<source>.periodic`` with contact markers at start + k*P and a frame range. With
+``--output-format blend`` (default) DIR/<input stem>.blend holds the untouched sources (kept
+with a fake user) and the new actions; ``fbx``/``glb`` write DIR/<stem>.fbx/.glb with the
+periodic actions (``--keep-source``: the sources too), ``bvh`` one .bvh per action, each with
+a DIR/<stem>.contacts.json sidecar of the contacts (frames and seconds).
 
 Contacts (right-foot heel strikes, in source frames): ``--contacts F1,F2,...`` uses those
 frames; ``--detect`` detects them from the foot's trajectory; with neither, the contact
@@ -23,10 +26,17 @@ Started from Python, ``BLENDER_USER_RESOURCES`` is pointed at a temporary folder
 (unless already set), so the run never touches ``~/.config/blender``.
 
 Console: one line per input, e.g. ``[3/20] walk.bvh ... ok (6 cycles, P=33)``.
+Bones: ``--mapping FILE.json`` (a rig mapping preset, e.g. one of deftnet_addon/presets/)
+maps the canonical joints on every armature; without it, an armature's mapping table, else
+the joints found from its structure. ``--foot BONE`` overrides the right ankle.
+
 Report (``--report FILE.json``): ``{"results": [{"input", "ok", "error", "armature",
 "source_action", "action", "fps", "contacts", "cycle_lengths", "period", "frames",
-"output"}, ...]}``, one entry per armature (one per input when it fails before an armature
-is found); ``contacts`` are source frames, ``frames`` is the new action's [first, last] frame.
+"output", "contacts_file", "mapping", "mapping_confidence"}, ...]}``, one entry per action
+(one per input when it fails before an armature is found); ``contacts`` are source frames,
+``frames`` is
+the new action's [first, last] frame; ``mapping`` is {joint: bone} used (null when the rig
+cannot be mapped), ``mapping_confidence`` 'preset', 'high', 'medium', 'low' or 'edited'.
 Exit status: 0 when every input succeeded, 1 when any failed (the others are still done),
 2 on bad usage (one line on stderr).
 
@@ -94,7 +104,10 @@ def parse_args(argv):
     parser.add_argument("--keep-source", action="store_true",
                         help="fbx/glb: export the source actions beside the periodic ones")
     parser.add_argument("--foot", metavar="BONE", default="",
-                        help="right foot bone (default: found by name)")
+                        help="right foot bone (default: from the rig mapping)")
+    parser.add_argument("--mapping", metavar="FILE.json",
+                        help="rig mapping preset (default: the armature's table, else found "
+                             "from the rig's structure)")
     parser.add_argument("--report", metavar="FILE.json", help="write the JSON report here")
     parser.add_argument("--in-place", action="store_true", help="remove the root's progress")
     parser.add_argument("--loop", action="store_true", help="make the result loop seamlessly")
@@ -196,6 +209,9 @@ class Batch:
         self.markers = mod("blender.markers")
         self.pipeline = mod("blender.pipeline")
         self.output_files = mod("core.output_files")
+        self.presets = mod("core.rig_presets")
+        self.skeleton = mod("core.skeleton")
+        self.preset = None
         self.user_errors = _bpy_env.user_errors(self.pkg)
 
     # ---- one action ---------------------------------------------------------------------
@@ -207,8 +223,25 @@ class Batch:
             existing = self.markers.get_contacts(action)
             if len(existing):
                 return [int(f) for f in existing], "markers"
-        found = self.pipeline.detect(obj, action, args.foot)
+        found = self.pipeline.detect(obj, action, self.mapping_for(obj))
         return [int(f) for f in found], "detected"
+
+    def mapping_for(self, obj):
+        """{joint: bone} given on the command line for ``obj`` (None: the rig's own)."""
+        mapping = dict(self.presets.fit_preset(self.preset, obj.data.bones.keys())) \
+            if self.preset else {}
+        if self.args.foot:
+            mapping["ankle_r"] = self.args.foot
+        return mapping or None
+
+    def record_mapping(self, obj, entry):
+        """The mapping used in the report (none when the rig cannot be mapped)."""
+        mapping = self.mapping_for(obj)
+        try:
+            entry["mapping"] = self.pipeline.rig_mapping(obj, mapping)
+            entry["mapping_confidence"] = self.pipeline.mapping_confidence(obj, mapping)
+        except self.skeleton.MappingError:
+            entry["mapping"] = entry["mapping_confidence"] = None
 
     def actions_of(self, obj):
         """The actions of ``obj`` to retime (every one, or ``--action``)."""
@@ -224,6 +257,7 @@ class Batch:
         args = self.args
         entry.update(armature=obj.name, source_action=action.name,
                      fps=self.anim_io.scene_fps(self.bpy.context.scene))
+        self.record_mapping(obj, entry)
         contacts, _how = self.contacts_for(obj, action)
         entry["contacts"] = contacts
         if args.bpm is not None:
@@ -372,7 +406,8 @@ def _safe(name):
 def _entry(path):
     return {"input": path, "ok": False, "error": None, "armature": None, "source_action": None,
             "action": None, "fps": None, "contacts": None, "cycle_lengths": None,
-            "period": None, "frames": None, "output": None, "contacts_file": None}
+            "period": None, "frames": None, "output": None, "contacts_file": None,
+            "mapping": None, "mapping_confidence": None}
 
 
 def main(argv=None):
@@ -386,6 +421,11 @@ def main(argv=None):
     if problem:
         return _cli.usage_error(PROG, problem)
     batch = Batch(args)
+    if args.mapping:
+        try:
+            batch.preset = batch.presets.load_preset(args.mapping)[1]
+        except batch.user_errors as err:
+            return _cli.fail(PROG, err)
     print(f"deftnet batch_retime: using the {batch.where}", flush=True)
     results = []
     for n, (path, problem) in enumerate(inputs, start=1):

@@ -63,10 +63,25 @@ def _parse_hierarchy(tokens):
     raise BVHError("no MOTION section")
 
 
-def read_bvh(path):
-    """Read a BVH file into a Motion (fps from ``Frame Time``, file units and axes)."""
+def _head_and_frames(fh, frames):
+    """The text of an open BVH file up to its first ``frames`` motion lines."""
+    lines, after = [], None
+    for line in fh:
+        lines.append(line)
+        if after is None and line.strip().upper().startswith("MOTION"):
+            after = 0
+        elif after is not None:
+            after += 1
+            if after >= 2 + frames:               # "Frames:", "Frame Time:", the frames
+                break
+    return "".join(lines)
+
+
+def read_bvh(path, max_frames=None):
+    """Read a BVH file into a Motion (fps from ``Frame Time``, file units and axes);
+    ``max_frames``: only the first frames (e.g. 1 to look at the skeleton in a pose)."""
     with open(path, "r", encoding="utf-8", errors="replace") as fh:
-        text = fh.read()
+        text = fh.read() if max_frames is None else _head_and_frames(fh, int(max_frames))
     head, sep, _ = text.partition("MOTION")
     if not sep:
         raise BVHError(f"{path}: no MOTION section")
@@ -93,6 +108,8 @@ def read_bvh(path):
         fps = float(round(fps))
     check_sampling(fps, frames, path)
     n_chan = sum(len(c) for c in channels)
+    if max_frames is not None:
+        frames = min(frames, int(max_frames))
     data = np.array(" ".join(lines[body_start:body_start + frames]).split(), dtype=np.float64)
     if data.size != frames * n_chan:
         raise BVHError(f"{path}: expected {frames}x{n_chan} values, found {data.size}")
