@@ -22,7 +22,8 @@ with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as _fh:
 BVH = os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_normal_001.bvh")
 needs_mocap = pytest.mark.skipif(not os.path.isfile(BVH), reason=f"shared mocap not found at {MOCAP}")
 FIELDS = {"input", "ok", "error", "armature", "source_action", "action", "fps", "contacts",
-          "cycle_lengths", "period", "frames", "output"}
+          "cycle_lengths", "period", "frames", "output", "contact_confidence", "left_contacts",
+          "left_contact_confidence"}
 
 
 def run_batch(tmp_path, *args, report=True):
@@ -70,6 +71,14 @@ def test_sample_rig_batch_keeps_source_and_adds_periodic_action(empty_scene, tmp
     assert entry["fps"] == info["fps"]
     assert np.abs(np.array(entry["contacts"]) - info["contacts"]).max() <= 1
     assert entry["cycle_lengths"] == list(np.diff(entry["contacts"]).astype(float))
+    # both feet reported, a confidence in [0, 1] per detected contact
+    halfway = 0.5 * (np.array(info["contacts"][:-1]) + info["contacts"][1:])
+    left = np.array(entry["left_contacts"])
+    inside = left[(left > info["contacts"][0]) & (left < info["contacts"][-1])]
+    assert len(inside) == len(halfway) and np.abs(inside - halfway).max() <= 1
+    for frames, conf in ((entry["contacts"], entry["contact_confidence"]),
+                         (entry["left_contacts"], entry["left_contact_confidence"])):
+        assert len(conf) == len(frames) and all(0.0 <= c <= 1.0 for c in conf)
     p = entry["period"]
     assert p == float(np.floor(np.median(entry["cycle_lengths"]) + 0.5))
     start = entry["contacts"][0]
@@ -101,6 +110,8 @@ def test_existing_markers_are_used_unless_detect(empty_scene, tmp_path):
     code, report, out = run_batch(tmp_path, src, "--output-dir", tmp_path / "out")
     assert code == 0, out
     assert report["results"][0]["contacts"] == marked
+    assert report["results"][0]["contact_confidence"] == [None] * len(marked)   # by hand
+    assert len(report["results"][0]["left_contacts"]) >= len(marked) - 1       # detected
     code, report, out = run_batch(tmp_path, src, "--output-dir", tmp_path / "out2", "--detect")
     assert code == 0, out
     detected = report["results"][0]["contacts"]

@@ -25,8 +25,12 @@ Started from Python, ``BLENDER_USER_RESOURCES`` is pointed at a temporary folder
 Console: one line per input, e.g. ``[3/20] walk.bvh ... ok (6 cycles, P=33)``.
 Report (``--report FILE.json``): ``{"results": [{"input", "ok", "error", "armature",
 "source_action", "action", "fps", "contacts", "cycle_lengths", "period", "frames",
-"output"}, ...]}``, one entry per armature (one per input when it fails before an armature
-is found); ``contacts`` are source frames, ``frames`` is the new action's [first, last] frame.
+"output", "contact_confidence", "left_contacts", "left_contact_confidence"}, ...]}``, one
+entry per armature (one per input when it fails before an armature is found); ``contacts``
+are source frames, ``frames`` is the new action's [first, last] frame. ``left_contacts``
+are the left foot's (markers on the action, else detected; reported, never used for
+retiming); a ``*_confidence`` list holds one value in [0, 1] per contact, null for a contact
+that was given or marked by hand.
 Exit status: 0 when every input succeeded, 1 when any failed (the others are still done),
 2 on bad usage.
 """
@@ -123,23 +127,42 @@ class Batch:
 
     # ---- one armature ---------------------------------------------------------------
     def contacts_for(self, obj, action):
+        """{'R': (frames, confidences), 'L': (...)}: the right foot's given, on markers or
+        detected, the left foot's on markers or detected ([] when the rig has none); a
+        confidence is None for a contact that was not detected."""
         args = self.args
+        found = {}
         if args.contacts is not None:
-            return list(args.contacts), "given"
-        if not args.detect:
-            existing = self.markers.get_contacts(action)
-            if len(existing):
-                return [int(f) for f in existing], "markers"
-        found = self.pipeline.detect(obj, action, args.foot)
-        return [int(f) for f in found], "detected"
+            found["R"] = (list(args.contacts), [None] * len(args.contacts))
+        for side in ("R", "L"):
+            existing = [int(f) for f in self.markers.get_contacts(action, side)]
+            if side not in found and existing and not args.detect:
+                stored = self.markers.get_confidence(action, side)
+                found[side] = (existing, [stored.get(f) for f in existing])
+        missing = [side for side in ("R", "L") if side not in found]
+        if not missing:
+            return found
+        try:
+            detected = self.pipeline.detect_feet(obj, action, args.foot, with_left="L" in missing)
+        except self.user_errors:
+            if "R" in missing:
+                raise
+            detected = {}                       # the left foot is only reported
+        for side in missing:
+            c = detected.get(side)
+            found[side] = (([int(f) for f in c.frames], [round(float(x), 3) for x in c.confidence])
+                           if c is not None else ([], []))
+        return found
 
     def retime_armature(self, obj, entry):
         args = self.args
         action = obj.animation_data.action
         entry.update(armature=obj.name, source_action=action.name,
                      fps=self.anim_io.scene_fps(self.bpy.context.scene))
-        contacts, _how = self.contacts_for(obj, action)
-        entry["contacts"] = contacts
+        found = self.contacts_for(obj, action)
+        contacts = found["R"][0]
+        entry.update(contacts=contacts, contact_confidence=found["R"][1],
+                     left_contacts=found["L"][0], left_contact_confidence=found["L"][1])
         if args.bpm is not None:
             mode, kw = "BPM", dict(bpm=args.bpm, beats_per_cycle=args.beats_per_cycle)
         elif args.period is not None:
@@ -182,7 +205,8 @@ class Batch:
 def _entry(path):
     return {"input": path, "ok": False, "error": None, "armature": None, "source_action": None,
             "action": None, "fps": None, "contacts": None, "cycle_lengths": None,
-            "period": None, "frames": None, "output": None}
+            "period": None, "frames": None, "output": None, "contact_confidence": None,
+            "left_contacts": None, "left_contact_confidence": None}
 
 
 def main(argv=None):

@@ -8,7 +8,8 @@ hand bones up to ``--bones``) keyed on every frame, then prints the seconds, on 
 (the process is pinned to one CPU and BLAS threads are set to 1), to
 
 1. read world-space joint positions (``anim_io.read_motion`` + numpy FK),
-2. detect the right-foot contacts (``pipeline.detect``, which reads the action itself),
+2. detect the right-foot contacts (``pipeline.detect``, which reads the action itself), and
+   those of both feet with their confidences (``pipeline.detect_feet``),
 3. retime and write the new action (``pipeline.retime``: read, resample, write keys),
 
 each the best of ``--repeat`` runs (wall clock, and the CPU time of that run, which is what
@@ -108,6 +109,7 @@ def main(argv=None):
     t_read, world = best(read, args.repeat, "read")
     assert world.shape == (nf, nb, 3)
     t_detect, found = best(lambda: pipeline.detect(obj, action), args.repeat, "detect")
+    t_feet, feet = best(lambda: pipeline.detect_feet(obj, action), args.repeat, "feet")
     err = np.abs(np.array(found[:len(strikes)]) - strikes).max() if len(found) == len(strikes) \
         else None
     markers.set_contacts(action, found)
@@ -130,11 +132,13 @@ def main(argv=None):
         bpy.data.actions.remove(a)
 
     rows = [("read world joint positions (read_motion + FK)", t_read, CPU_TIMES["read"]),
-            ("detect contacts", t_detect, CPU_TIMES["detect"]),
+            ("detect contacts (right foot)", t_detect, CPU_TIMES["detect"]),
+            ("detect contacts, both feet, with confidence", t_feet, CPU_TIMES["feet"]),
             ("retime and write the new action", t_retime, CPU_TIMES["retime"])]
     print(f"contacts: {len(found)} detected"
           + (f", max |detected - known| = {err} frames" if err is not None else
-             f" (known {len(strikes)})"))
+             f" (known {len(strikes)})")
+          + f"; left foot {len(feet['L'].frames)}")
     print(f"retimed: {len(result.contacts) - 1} cycles of P={result.period:g} frames, "
           f"{result.motion.num_frames} output frames")
     width = max(len(r[0]) for r in rows)

@@ -1,25 +1,51 @@
-"""Right-foot contacts stored as pose markers on the action, so they travel with it."""
+"""Foot contacts stored as pose markers on the action, so they travel with it.
+
+Right-foot contacts (the retiming anchors) are ``R_contact_###``, left-foot ones
+``L_contact_###``. A detected contact's confidence is kept in the action's custom property
+``deftnet_confidence_<side>`` ({frame: confidence}); a contact marked by hand has none.
+"""
 import numpy as np
 
-CONTACT_PREFIX = "R_contact_"
+PREFIXES = {"R": "R_contact_", "L": "L_contact_"}
 
 
-def is_contact(marker):
-    """True for pose markers this add-on uses as right-foot contacts."""
-    return marker.name.startswith(CONTACT_PREFIX)
+def _confidence_key(side):
+    return f"deftnet_confidence_{side}"
 
 
-def get_contacts(action):
-    """Sorted contact frames (int array) stored on ``action``."""
-    return np.array(sorted(m.frame for m in action.pose_markers if is_contact(m)), dtype=np.int64)
+def is_contact(marker, side="R"):
+    """True for pose markers this add-on uses as contacts of foot ``side`` ('R' or 'L')."""
+    return marker.name.startswith(PREFIXES[side])
 
 
-def set_contacts(action, frames):
-    """Replace the contact markers of ``action`` with ``frames`` (deduplicated, in order)."""
-    for marker in [m for m in action.pose_markers if is_contact(m)]:
+def get_contacts(action, side="R"):
+    """Sorted contact frames (int array) of foot ``side`` stored on ``action``."""
+    return np.array(sorted(m.frame for m in action.pose_markers if is_contact(m, side)),
+                    dtype=np.int64)
+
+
+def get_confidence(action, side="R"):
+    """{frame: confidence} of the detected contacts of foot ``side`` still on ``action``."""
+    stored = action.get(_confidence_key(side), {})
+    frames = set(int(f) for f in get_contacts(action, side))
+    return {int(f): float(c) for f, c in stored.items() if int(f) in frames}
+
+
+def set_contacts(action, frames, side="R", confidence=None):
+    """Replace the contact markers of foot ``side`` of ``action`` with ``frames``
+    (deduplicated, in order); ``confidence`` (one per frame) replaces the stored
+    confidences, else those of frames that stay are kept."""
+    kept = get_confidence(action, side) if confidence is None else dict(
+        zip((int(f) for f in frames), (float(c) for c in confidence)))
+    for marker in [m for m in action.pose_markers if is_contact(m, side)]:
         action.pose_markers.remove(marker)
     frames = sorted({int(f) for f in frames})
     for k, frame in enumerate(frames, start=1):
-        marker = action.pose_markers.new(f"{CONTACT_PREFIX}{k:03d}")
+        marker = action.pose_markers.new(f"{PREFIXES[side]}{k:03d}")
         marker.frame = frame
+    kept = {str(f): kept[f] for f in frames if f in kept}
+    if kept:
+        action[_confidence_key(side)] = kept
+    elif _confidence_key(side) in action:
+        del action[_confidence_key(side)]
     return np.array(frames, dtype=np.int64)

@@ -1,12 +1,15 @@
 """Operators for foot contacts and periodic retiming (thin shells over ``pipeline``)."""
 import bpy
+import numpy as np
 
-from ..core.contacts import ContactError
+from ..core.contacts import DOUBTFUL_BELOW, ContactError
 from ..core.retime import RetimeError
 from ..core.skeleton import MappingError
 from . import anim_io, ghosts, markers, pipeline, render
 from .anim_io import AnimIOError
 from .properties import PERIOD_MODE_ITEMS
+
+FOOT_ITEMS = (('R', "Right", "Right foot"), ('L', "Left", "Left foot"))
 
 USER_ERRORS = (AnimIOError, ContactError, RetimeError, MappingError, ghosts.GhostError,
                render.GridError)
@@ -53,37 +56,39 @@ class DEFTNET_OT_mark_contact(_ArmatureActionOperator, bpy.types.Operator):
 
 
 class DEFTNET_OT_remove_contact(_ArmatureActionOperator, bpy.types.Operator):
-    """Remove the right-foot contact at a frame (default: the current frame)"""
+    """Remove the contact of one foot at a frame (default: the current frame)"""
     bl_idname = "deftnet.remove_contact"
     bl_label = "Remove Contact"
     bl_options = {'REGISTER', 'UNDO'}
 
     frame: bpy.props.IntProperty(name="Frame", default=-1,
                                  description="Contact frame to remove; -1 for the current frame")
+    side: bpy.props.EnumProperty(name="Foot", items=FOOT_ITEMS, default='R')
 
     def run(self, context, obj, action):
         frame = context.scene.frame_current if self.frame < 0 else self.frame
-        existing = list(markers.get_contacts(action))
+        existing = list(markers.get_contacts(action, self.side))
         if frame not in existing:
             raise ContactError(f"no contact at frame {frame}")
         existing.remove(frame)
-        markers.set_contacts(action, existing)
+        markers.set_contacts(action, existing, self.side)
         return {'FINISHED'}
 
 
 class DEFTNET_OT_clear_contacts(_ArmatureActionOperator, bpy.types.Operator):
-    """Remove every right-foot contact of the active action"""
+    """Remove every foot contact (right and left) of the active action"""
     bl_idname = "deftnet.clear_contacts"
     bl_label = "Clear Contacts"
     bl_options = {'REGISTER', 'UNDO'}
 
     def run(self, context, obj, action):
-        markers.set_contacts(action, [])
+        for side in markers.PREFIXES:
+            markers.set_contacts(action, [], side)
         return {'FINISHED'}
 
 
 class DEFTNET_OT_detect_contacts(_ArmatureActionOperator, bpy.types.Operator):
-    """Detect right-foot heel strikes from the foot's trajectory and mark them"""
+    """Detect the heel strikes of both feet from their trajectories and mark them"""
     bl_idname = "deftnet.detect_contacts"
     bl_label = "Detect Contacts"
     bl_options = {'REGISTER', 'UNDO'}
@@ -92,13 +97,19 @@ class DEFTNET_OT_detect_contacts(_ArmatureActionOperator, bpy.types.Operator):
         wm = context.window_manager
         wm.progress_begin(0, 1)
         try:
-            frames = pipeline.detect(obj, action, obj.deftnet.foot_bone)
+            found = pipeline.detect_feet(obj, action, obj.deftnet.foot_bone)
         finally:
             wm.progress_end()
-        if len(frames) == 0:
+        if len(found["R"].frames) == 0:
             raise ContactError("no right-foot contacts found; mark them by hand")
-        markers.set_contacts(action, frames)
-        self.report({'INFO'}, f"{len(frames)} contacts detected")
+        for side in markers.PREFIXES:
+            c = found.get(side)
+            markers.set_contacts(action, [] if c is None else c.frames, side,
+                                 confidence=None if c is None else c.confidence)
+        doubtful = sum(int(np.sum(c.confidence < DOUBTFUL_BELOW)) for c in found.values())
+        left = f", {len(found['L'].frames)} left" if "L" in found else ""
+        self.report({'INFO'}, f"{len(found['R'].frames)} right{left} contacts detected"
+                              + (f", {doubtful} doubtful" if doubtful else ""))
         return {'FINISHED'}
 
 

@@ -2,24 +2,48 @@
 import bpy
 import numpy as np
 
+from ..core.contacts import DOUBTFUL_BELOW
 from . import ghosts, markers
 
 
-class DEFTNET_UL_contacts(bpy.types.UIList):
-    """Right-foot contact markers of the active action, with jump-to and delete."""
+class _ContactList:
+    """Contact markers of foot ``side`` of the active action: jump-to, confidence, delete."""
+    side = "R"
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
+        confidence = markers.get_confidence(data, self.side).get(item.frame)
+        doubtful = confidence is not None and confidence < DOUBTFUL_BELOW
         row = layout.row(align=True)
         row.operator("deftnet.jump_to_contact", text=f"Frame {item.frame}",
-                     icon='MARKER_HLT', emboss=False).frame = item.frame
-        row.operator("deftnet.remove_contact", text="", icon='X', emboss=False).frame = item.frame
+                     icon='ERROR' if doubtful else 'MARKER_HLT', emboss=False).frame = item.frame
+        row.label(text="hand" if confidence is None else f"{confidence:.2f}")
+        remove = row.operator("deftnet.remove_contact", text="", icon='X', emboss=False)
+        remove.frame, remove.side = item.frame, self.side
 
     def filter_items(self, context, data, propname):
         items = getattr(data, propname)
-        flags = [self.bitflag_filter_item if markers.is_contact(m) else 0 for m in items]
+        flags = [self.bitflag_filter_item if markers.is_contact(m, self.side) else 0
+                 for m in items]
         order = bpy.types.UI_UL_list.sort_items_helper(
             [(i, m.frame) for i, m in enumerate(items)], key=lambda t: t[1])
         return flags, order
+
+
+class DEFTNET_UL_contacts(_ContactList, bpy.types.UIList):
+    """Right-foot contact markers of the active action."""
+    side = "R"
+
+
+class DEFTNET_UL_left_contacts(_ContactList, bpy.types.UIList):
+    """Left-foot contact markers of the active action."""
+    side = "L"
+
+
+def _cycles_label(layout, frames):
+    if len(frames) >= 2:
+        cycles = np.diff(frames)
+        layout.label(text=f"{len(cycles)} cycles, {cycles.min()}-{cycles.max()} frames "
+                          f"(median {np.median(cycles):g})")
 
 
 class _DeftNetPanel:
@@ -52,13 +76,16 @@ class DEFTNET_PT_contacts(_DeftNetPanel, bpy.types.Panel):
         row.operator("deftnet.mark_contact", icon='MARKER_HLT')
         if action is None:
             return
+        layout.label(text="Right foot (retiming anchors)")
         layout.template_list("DEFTNET_UL_contacts", "", action, "pose_markers",
                              context.scene.deftnet, "contact_index", rows=4)
-        frames = markers.get_contacts(action)
-        if len(frames) >= 2:
-            cycles = np.diff(frames)
-            layout.label(text=f"{len(cycles)} cycles, {cycles.min()}-{cycles.max()} frames "
-                              f"(median {np.median(cycles):g})")
+        _cycles_label(layout, markers.get_contacts(action, "R"))
+        left = markers.get_contacts(action, "L")
+        if len(left):
+            layout.label(text="Left foot")
+            layout.template_list("DEFTNET_UL_left_contacts", "", action, "pose_markers",
+                                 context.scene.deftnet, "left_contact_index", rows=3)
+            _cycles_label(layout, left)
         layout.operator("deftnet.clear_contacts", icon='TRASH')
 
 
@@ -159,6 +186,6 @@ class DEFTNET_PT_grid(_DeftNetPanel, bpy.types.Panel):
         op.rows = "original,retimed"
 
 
-classes = (DEFTNET_UL_contacts, DEFTNET_PT_contacts, DEFTNET_PT_retime, DEFTNET_PT_ghosts,
-           DEFTNET_PT_grid)
+classes = (DEFTNET_UL_contacts, DEFTNET_UL_left_contacts, DEFTNET_PT_contacts, DEFTNET_PT_retime,
+           DEFTNET_PT_ghosts, DEFTNET_PT_grid)
 register, unregister = bpy.utils.register_classes_factory(classes)

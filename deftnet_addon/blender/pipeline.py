@@ -16,19 +16,19 @@ def armature_up(obj):
     return up / np.linalg.norm(up)
 
 
-def foot_bones(obj, foot_override=""):
-    """(foot, toe-or-None, hip-or-None) bone names of the right leg of armature ``obj``."""
+def foot_bones(obj, foot_override="", side="r"):
+    """(foot, toe-or-None, hip-or-None) bone names of the ``side`` ('r'/'l') leg of ``obj``."""
     names = [b.name for b in obj.data.bones]
-    foot = skeleton.find_bone(names, "ankle_r", foot_override or None)
+    foot = skeleton.find_bone(names, f"ankle_{side}", foot_override or None)
     bone = obj.data.bones[foot]
     toe = next((c.name for c in bone.children), None)
     if toe is None:
         try:
-            toe = skeleton.find_bone(names, "toe_r")
+            toe = skeleton.find_bone(names, f"toe_{side}")
         except skeleton.MappingError:
             toe = None
     try:
-        hip = skeleton.find_bone(names, "hip_r")
+        hip = skeleton.find_bone(names, f"hip_{side}")
     except skeleton.MappingError:
         hip = None
     return foot, toe, hip
@@ -46,17 +46,38 @@ def leg_length(obj, foot, hip):
     return float(np.linalg.norm(head(foot) - head(hip)))
 
 
+def _legs(obj, foot_override, with_left):
+    """{side: (foot, toe, hip)} of the right leg and, when the rig maps one, the left leg."""
+    legs = {"R": foot_bones(obj, foot_override)}
+    if with_left:
+        try:
+            legs["L"] = foot_bones(obj, side="l")
+        except skeleton.MappingError:
+            pass                      # a rig without a left foot: right-foot contacts only
+    return legs
+
+
+def detect_feet(obj, action=None, foot_override="", with_left=True):
+    """{'R': Contacts, 'L': Contacts} (left only when the rig has a left foot) of ``action``,
+    ``frames`` in the action's frames; :class:`core.contacts.Contacts` holds a confidence each."""
+    motion, _ = anim_io.read_motion(obj, action)
+    legs = _legs(obj, foot_override, with_left)
+    motion = subset(motion, [b for foot, toe, _ in legs.values() for b in (foot, toe) if b])
+    heads, tails = joint_positions(motion, tails=True)           # FK of the leg chains only
+    up = armature_up(obj)
+    found = {}
+    for side, (foot, toe, hip) in legs.items():
+        f = motion.bone_index(foot)
+        toe_pos = tails[:, f] if toe is None else heads[:, motion.bone_index(toe)]
+        c = core_contacts.find_contacts(heads[:, f], toe_pos, fps=motion.fps, up=up,
+                                        leg_length=leg_length(obj, foot, hip))
+        found[side] = core_contacts.Contacts(c.frames + motion.frame_start, c.confidence)
+    return found
+
+
 def detect(obj, action=None, foot_override=""):
     """Detected right-foot contact frames of ``action`` on armature ``obj``."""
-    motion, _ = anim_io.read_motion(obj, action)
-    foot, toe, hip = foot_bones(obj, foot_override)
-    motion = subset(motion, [foot] + ([toe] if toe else []))      # FK of the leg chain only
-    heads, tails = joint_positions(motion, tails=True)
-    toe_pos = tails[:, motion.bone_index(foot)] if toe is None else heads[:, motion.bone_index(toe)]
-    found = core_contacts.detect_contacts(
-        heads[:, motion.bone_index(foot)], toe_pos, fps=motion.fps, up=armature_up(obj),
-        leg_length=leg_length(obj, foot, hip))
-    return (found + motion.frame_start).astype(np.int64)
+    return detect_feet(obj, action, foot_override, with_left=False)["R"].frames
 
 
 def root_index(motion):

@@ -87,6 +87,7 @@ class DeftNetSceneSettings(bpy.types.PropertyGroup):
     loop: bpy.props.BoolProperty(name="Seamless Loop", default=False,
                                  description="Blend the end into the start and make the action cyclic")
     contact_index: bpy.props.IntProperty(name="Active Contact", default=0, min=0)
+    left_contact_index: bpy.props.IntProperty(name="Active Left Contact", default=0, min=0)
     ghosts: bpy.props.PointerProperty(type=DeftNetGhostSettings)
 
 

@@ -2,15 +2,15 @@
 
 A stance is found first: the lower of the foot's two contact points (ankle/heel and toe) is
 down at its local floor level and does not move *relative to the ground under it*. The ground
-velocity is estimated from the foot itself (its velocity while flat), so a treadmill clip or
-an in-place loop, where the stance foot slides backward with the belt, is seen like an
-overground one. A stance counts only after a real swing (long enough, with the foot
-travelling), so shuffles inside a stance do not double it.
+velocity is estimated from the foot itself (its velocity while flat and steady), so a
+treadmill clip or an in-place loop, where the stance foot slides backward with the belt, is
+seen like an overground one. A stance counts only after a real swing (long enough, the foot
+travelling over the ground and lifting), so shuffles inside a stance do not double it.
 
 The contact is then placed on the loading instant rather than on a speed threshold crossed
 on the way down: around the stance start, each point's height comes down to a minimum where
-its vertical descent ends; the contact is the earliest point's arrival within a small
-tolerance of that minimum. A heel strike lands on the heel, a toe-first step (running,
+its vertical descent ends; the contact is the earliest point's arrival there (near the
+minimum and coming down no further). A heel strike lands on the heel, a toe-first step (running,
 dance) on the toe. Thresholds are relative to the leg's length and to the clip's own swing
 speed, so one setting fits slow, brisk, running, backward, sideways and dance clips.
 
@@ -36,7 +36,9 @@ LANDING_SEARCH_S = 0.25      # how far past the stance start the landing may lie
 ARRIVAL_TOLERANCE = 0.002    # fraction of leg length above the landing minimum that is "down"
 LANDED_TOLERANCE = 0.005     # fraction of leg length above the landing minimum: nearly down
 SETTLE_S = 0.04              # a landed point comes down no more than ARRIVAL_TOLERANCE in this
+DOUBTFUL_BELOW = 0.5         # contacts with a lower confidence are worth a look
 MIN_DESCENT = 0.01           # fraction of leg length a point must come down to land
+SMOOTH_S = 0.025             # half-width of the smoothing of the stance signals
 LANDING_SMOOTH_S = 0.008     # half-width of the light smoothing of the landing heights
 
 
@@ -227,7 +229,7 @@ def find_contacts(foot, toe=None, fps=30.0, up=(0.0, 0.0, 1.0), leg_length=None)
         toe = np.asarray(toe, dtype=np.float64)
         points = [foot, toe]
     fine = _heights([_smooth(p, int(round(LANDING_SMOOTH_S * fps))) for p in points], fps, up)
-    points = [_smooth(p, int(round(0.025 * fps))) for p in points]
+    points = [_smooth(p, int(round(SMOOTH_S * fps))) for p in points]
     heights = _heights(points, fps, up)
     speeds = _speeds(points, heights, fps, up, leg_length)
     swing_speed = np.percentile(speeds.min(axis=0), 95)
@@ -238,9 +240,10 @@ def find_contacts(foot, toe=None, fps=30.0, up=(0.0, 0.0, 1.0), leg_length=None)
     arrivals = [_arrival(fine, speeds, start, swing_speed, fps, leg_length)
                 for start, _, _, _ in stances]
     # a stance at the clip's start counts only when its landing is seen
-    stances, arrivals = zip(*[(st, st[0] if t is None else t) for st, t in zip(stances, arrivals)
-                              if t is not None or not st[3]]) or ((), ())
-    frames = np.array(arrivals, dtype=np.int64)
+    kept = [(st, st[0] if t is None else t) for st, t in zip(stances, arrivals)
+            if t is not None or not st[3]]
+    stances = [st for st, _ in kept]
+    frames = np.array([t for _, t in kept], dtype=np.int64)
     # a landing never goes back past the contact before it
     keep = frames > np.maximum.accumulate(np.concatenate(([-1], frames[:-1])))
     frames, stances = frames[keep], [s for s, k in zip(stances, keep) if k]
