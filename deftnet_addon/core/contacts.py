@@ -29,6 +29,7 @@ MIN_SWING_TRAVEL = 0.12      # fraction of leg length the foot must travel durin
 MIN_SWING_LIFT = 0.03        # fraction of leg length a point of the foot must rise in a swing
 FLOOR_WINDOW_S = 1.2         # window of the rolling floor estimate
 BELT_WINDOW_S = 1.0          # window of the rolling ground-velocity estimate
+BELT_SAMPLES = 15            # flat samples per window that the estimate uses
 STEADY_FRACTION = 0.15       # fraction of the clip's high accelerations that counts as steady
 EDGE_FRAMES = 2              # frames a contact needs before/after it at the clip's edges
 APPROACH_FRACTION = 0.5      # the landing search starts where speed falls under this * swing
@@ -59,8 +60,8 @@ def _smooth(x, half_width):
         return x
     width = 2 * half_width + 1
     xp = np.pad(x, ((half_width, half_width), (0, 0)), mode="edge")
-    windows = np.lib.stride_tricks.sliding_window_view(xp, width, axis=0)
-    return windows.mean(axis=-1)
+    total = np.concatenate((np.zeros((1, x.shape[1])), np.cumsum(xp, axis=0)))
+    return (total[width:] - total[:-width]) / width
 
 
 def _rolling(x, width, reduce, mode="edge"):
@@ -95,6 +96,8 @@ def _ground_velocity(velocity, flat, fps):
     if len(idx) < 3:
         return np.zeros_like(velocity)
     width = min(len(idx), max(3, int(round(BELT_WINDOW_S * fps))))
+    thin = max(1, width // BELT_SAMPLES)           # a median of ~BELT_SAMPLES is enough
+    idx, width = idx[::thin], max(1, width // thin)
     width -= 1 - width % 2
     steady = np.stack([_rolling(velocity[idx, k], width, np.median, "reflect")
                        for k in range(3)], 1)
@@ -147,15 +150,15 @@ def _stances(planted, travel, lift, fps, leg_length):
     return found
 
 
-def _landing(height, speed, start, swing_speed, fps, leg_length):
+def _landing(height, settled, speed, start, swing_speed, fps, leg_length):
     """Sample where one point arrives near the stance start ``start``: its descent ends.
 
-    height, speed: (F,) of the point. The search runs from where the point's speed falls
-    under ``APPROACH_FRACTION`` of the swing speed to ``LANDING_SEARCH_S`` past ``start``;
-    the arrival is the first sample near the lowest one (``LANDED_TOLERANCE``) after which
-    the point comes down no more than ``ARRIVAL_TOLERANCE`` within ``SETTLE_S``. None
-    when the point was already down (it did not come down by ``MIN_DESCENT`` in the
-    ``LANDING_SEARCH_S`` before the stance).
+    height, settled, speed: (F,) of the point, ``settled`` the lowest height it still reaches
+    within ``SETTLE_S``. The search runs from where the point's speed falls under
+    ``APPROACH_FRACTION`` of the swing speed to ``LANDING_SEARCH_S`` past ``start``; the
+    arrival is the first sample near the lowest one (``LANDED_TOLERANCE``) after which the
+    point comes down no more than ``ARRIVAL_TOLERANCE``. None when the point was already
+    down (it did not come down by ``MIN_DESCENT`` in the ``LANDING_SEARCH_S`` before).
     """
     reach = int(round(LANDING_SEARCH_S * fps))
     lo = max(0, start - reach)
@@ -164,22 +167,19 @@ def _landing(height, speed, start, swing_speed, fps, leg_length):
     b = min(len(height), start + reach + 1)
     window = height[a:b]
     lowest = window.min()
-    # settled: the lowest the point still comes in the next SETTLE_S
-    ahead = max(1, int(round(SETTLE_S * fps)))
-    later = np.pad(height[a:b + ahead], (0, b + ahead - min(len(height), b + ahead)), mode="edge")
-    settled = np.lib.stride_tricks.sliding_window_view(later, ahead + 1).min(axis=1)
     down = ((window <= lowest + LANDED_TOLERANCE * leg_length)
-            & (window - settled <= ARRIVAL_TOLERANCE * leg_length))
+            & (window - settled[a:b] <= ARRIVAL_TOLERANCE * leg_length))
     arrived = a + int(np.argmax(down) if down.any() else np.argmin(window))
     if height[lo:arrived + 1].max() - lowest < MIN_DESCENT * leg_length:
         return None
     return arrived
 
 
-def _arrival(heights, speeds, start, swing_speed, fps, leg_length):
+def _arrival(heights, settled, speeds, start, swing_speed, fps, leg_length):
     """The contact of the stance starting at ``start``: the earliest point's landing (None
     when no point was seen coming down)."""
-    landed = [_landing(h, s, start, swing_speed, fps, leg_length) for h, s in zip(heights, speeds)]
+    landed = [_landing(h, low, s, start, swing_speed, fps, leg_length)
+              for h, low, s in zip(heights, settled, speeds)]
     landed = [t for t in landed if t is not None]
     return min(landed) if landed else None
 
@@ -237,7 +237,10 @@ def find_contacts(foot, toe=None, fps=30.0, up=(0.0, 0.0, 1.0), leg_length=None)
     # distance travelled over the ground (not with the belt), in the positions' unit
     travel = np.concatenate(([0.0], np.cumsum(speeds[0][:-1]) * leg_length / fps))
     stances = _stances(planted.any(axis=0), travel, heights.max(axis=0), fps, leg_length)
-    arrivals = [_arrival(fine, speeds, start, swing_speed, fps, leg_length)
+    ahead = max(1, int(round(SETTLE_S * fps)))
+    settled = np.stack([np.lib.stride_tricks.sliding_window_view(
+        np.pad(h, (0, ahead), mode="edge"), ahead + 1).min(axis=1) for h in fine])
+    arrivals = [_arrival(fine, settled, speeds, start, swing_speed, fps, leg_length)
                 for start, _, _, _ in stances]
     # a stance at the clip's start counts only when its landing is seen
     kept = [(st, st[0] if t is None else t) for st, t in zip(stances, arrivals)
