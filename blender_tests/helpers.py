@@ -40,3 +40,37 @@ def action_keys(action, obj):
         fc.keyframe_points.foreach_get("co", co)
         out[(fc.data_path, fc.array_index)] = co.tobytes()
     return out
+
+
+class RecordingLayout:
+    """Records what a panel or list draws (enough of UILayout for our panels)."""
+
+    def __init__(self, log):
+        self.log = log
+        self.use_property_split = False
+
+    def _child(self, *args, **kwargs):
+        return RecordingLayout(self.log)
+
+    row = column = box = split = _child
+
+    def prop(self, data, name, **kwargs):
+        assert hasattr(data, name), name
+        self.log.append(("prop", name))
+
+    def prop_search(self, data, name, search_data, search_name, **kwargs):
+        assert hasattr(data, name) and hasattr(search_data, search_name), name
+        self.log.append(("prop", name))
+
+    def label(self, text="", **kwargs):
+        self.log.append(("label", text))
+
+    def operator(self, idname, **kwargs):
+        module, name = idname.split(".")
+        assert hasattr(getattr(bpy.ops, module), name), idname
+        self.log.append(("operator", idname, kwargs.get("icon")))
+        return type("Props", (), {})()
+
+    def template_list(self, list_type, list_id, data, name, active_data, active_name, **kwargs):
+        assert hasattr(bpy.types, list_type) and hasattr(active_data, active_name), list_type
+        self.log.append(("list", list_type))

@@ -3,12 +3,13 @@ confidence, contacts at the clip's edges, in-place and treadmill versions of a w
 L markers and their confidences, and the pure scoring of detections against labelled strikes."""
 import json
 import os
+import types
 
 import bpy
 import numpy as np
 import pytest
 
-from helpers import ROOT, SAMPLE_RIGS, installed
+from helpers import ROOT, SAMPLE_RIGS, RecordingLayout, installed
 
 anim_io = installed("blender.anim_io")
 markers = installed("blender.markers")
@@ -132,6 +133,36 @@ def test_left_markers_are_written_with_confidence_and_cleared():
     for side in ("R", "L"):
         assert len(markers.get_contacts(action, side)) == 0
         assert markers.get_confidence(action, side) == {}
+
+
+def test_panel_lists_both_feet_with_confidence():
+    obj, action, _ = open_rig("mixamo_walk.blend")
+    assert bpy.ops.deftnet.detect_contacts() == {'FINISHED'}
+    markers.set_contacts(action, list(markers.get_contacts(action, "R")) + [5])   # by hand
+    action["deftnet_confidence_L"] = {str(f): 0.2 for f in markers.get_contacts(action, "L")}
+    log = []
+    panel = type("P", (), {"layout": RecordingLayout(log)})()
+    bpy.types.DEFTNET_PT_contacts.draw(panel, bpy.context)
+    assert [x[1] for x in log if x[0] == "list"] == ["DEFTNET_UL_contacts",
+                                                      "DEFTNET_UL_left_contacts"]
+    rows = {}
+    for list_type in ("DEFTNET_UL_contacts", "DEFTNET_UL_left_contacts"):
+        ui_list = getattr(bpy.types, list_type)
+        this = types.SimpleNamespace(side=ui_list.side, bitflag_filter_item=1)   # as drawn
+        flags, _ = ui_list.filter_items(this, bpy.context, action, "pose_markers")
+        shown = [m for m, f in zip(action.pose_markers, flags) if f]
+        assert len(shown) == len(markers.get_contacts(action, ui_list.side))
+        rows[ui_list.side] = []
+        for marker in shown:
+            row_log = []
+            ui_list.draw_item(this, bpy.context, RecordingLayout(row_log), action, marker,
+                              0, None, "", 0)
+            rows[ui_list.side].append(row_log)
+    texts = {side: [x[1] for r in rs for x in r if x[0] == "label"] for side, rs in rows.items()}
+    assert "hand" in texts["R"] and all(t == "0.20" for t in texts["L"])
+    icons = [x[2] for r in rows["L"] for x in r
+             if x[0] == "operator" and x[1] == "deftnet.jump_to_contact"]
+    assert icons and set(icons) == {'ERROR'}                 # every left contact is doubtful
 
 
 def test_matching_detections_to_labelled_strikes():

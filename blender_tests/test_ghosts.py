@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ghost_fixtures import WALK, load_walk, predictor as make_predictor
-from helpers import PKG, activate, installed
+from helpers import PKG, RecordingLayout, activate, installed
 
 ghosts = installed("blender.ghosts")
 preview = installed("core.preview")
@@ -286,39 +286,13 @@ def test_handlers_survive_reload_and_are_removed_on_unregister(walker, tmp_path)
     assert all(len(h) == 1 for h in _our_handlers().values())
 
 
-class _Layout:
-    """Records what a panel draws (enough of UILayout for our panels)."""
-
-    def __init__(self, log):
-        self.log = log
-        self.use_property_split = False
-
-    def _child(self, *args, **kwargs):
-        return _Layout(self.log)
-
-    row = column = box = split = _child
-
-    def prop(self, data, name, **kwargs):
-        assert hasattr(data, name), name
-        self.log.append(("prop", name))
-
-    def label(self, text="", **kwargs):
-        self.log.append(("label", text))
-
-    def operator(self, idname, **kwargs):
-        module, name = idname.split(".")
-        assert hasattr(getattr(bpy.ops, module), name), idname
-        self.log.append(("operator", idname))
-        return type("Props", (), {})()
-
-
 def test_panel_draws_controls_and_error_readout(walker):
     arm, _ = walker
     scene = bpy.context.scene
     scene.frame_set(120)
     show(arm)
     log = []
-    panel = type("P", (), {"layout": _Layout(log),
+    panel = type("P", (), {"layout": RecordingLayout(log),
                            "_draw_readout": staticmethod(bpy.types.DEFTNET_PT_ghosts._draw_readout)})()
     bpy.types.DEFTNET_PT_ghosts.draw(panel, bpy.context)
     ops = {x[1] for x in log if x[0] == "operator"}
