@@ -21,7 +21,8 @@ tuning) are reported first, then the people the detector was tuned on.
 left-foot contacts of each clip as recorded are the reference for its in-place version (root
 motion removed frame by frame), its belt version and its 24 fps resampling; the lines give
 how many reference contacts are found again within +-1 frame, the extras, and the clips
-whose contacts do not alternate L/R.
+whose contacts do not alternate L/R; then how often the confidence flags as doubtful the
+contacts that agree with the reference and the spurious ones.
 """
 import argparse
 import csv
@@ -37,7 +38,7 @@ import _core_import  # noqa: E402,F401
 
 from deftnet_addon.core.bvh import read_bvh                             # noqa: E402
 from deftnet_addon.core.contact_scoring import match_strikes, summarize  # noqa: E402
-from deftnet_addon.core.contacts import find_contacts                    # noqa: E402
+from deftnet_addon.core.contacts import DOUBTFUL_BELOW, find_contacts    # noqa: E402
 from deftnet_addon.core.features import canonical_positions, resample     # noqa: E402
 from deftnet_addon.core.skeleton import CANONICAL_JOINTS                 # noqa: E402
 
@@ -48,6 +49,7 @@ RATES = (None, 30.0, 24.0)                 # None: the recorded rate
 VARIANTS = {"overground": (1.0, False), "treadmill": (1.0, True), "slow": (1.5, False),
             "fast": (0.7, False), "treadmill slow": (1.5, True)}
 UP_Z = (0.0, 0.0, 1.0)
+SPURIOUS_S = 0.15                          # a contact this far from any reference one is spurious
 _J = {name: i for i, name in enumerate(CANONICAL_JOINTS)}
 
 
@@ -178,13 +180,13 @@ def print_gait(results, people_by_group):
 
 
 def clip_contacts(positions, fps):
-    """{side: contact times (s)} of canonical Y-up positions (F, 19, 3)."""
+    """{side: (contact times (s), confidences)} of canonical Y-up positions (F, 19, 3)."""
     out = {}
     for side in "rl":
         ankle, toe, hip = (positions[:, _J[f"{j}_{side}"]] for j in ("ankle", "toe", "hip"))
         leg = float(np.median(np.linalg.norm(hip - ankle, axis=1)))
-        out[side.upper()] = find_contacts(ankle, toe, fps, up=(0.0, 1.0, 0.0),
-                                          leg_length=leg).frames / fps
+        found = find_contacts(ankle, toe, fps, up=(0.0, 1.0, 0.0), leg_length=leg)
+        out[side.upper()] = (found.frames / fps, found.confidence)
     return out
 
 
@@ -201,16 +203,19 @@ def clip_variants(positions, fps):
 
 
 def _alternates(contacts):
-    events = sorted([(t, "R") for t in contacts["R"]] + [(t, "L") for t in contacts["L"]])
+    events = sorted([(t, "R") for t in contacts["R"][0]] + [(t, "L") for t in contacts["L"][0]])
     sequence = "".join(side for _, side in events)
     return "RR" not in sequence and "LL" not in sequence
 
 
 def check_mocap(folder, limit):
-    """{variant: {"reference", "found", "extras", "not_alternating"}} over the BVH clips."""
+    """Totals per variant over the BVH clips: reference contacts, found again, extras, clips
+    not alternating; and the confidences of contacts that agree with the reference (within
+    one frame) and of spurious ones (no reference contact within SPURIOUS_S)."""
     files = sorted(glob.glob(os.path.join(folder, "**", "*.bvh"), recursive=True))
     files = files[:limit] if limit else files
     totals = {"recorded": dict(reference=0, found=0, extras=0, not_alternating=0)}
+    confidence = {"agreeing": [], "spurious": []}
     for path in files:
         motion = read_bvh(path)
         positions = canonical_positions(motion)
@@ -221,12 +226,26 @@ def check_mocap(folder, limit):
             row = totals.setdefault(name, dict(reference=0, found=0, extras=0, not_alternating=0))
             row["not_alternating"] += not _alternates(got)
             for side in "RL":
-                gaps = np.diff(ref[side])
-                m = match_strikes(got[side], ref[side], 0.5 * np.median(gaps) if len(gaps) else 0.5)
-                row["reference"] += len(ref[side])
+                (ref_t, _), (got_t, got_c) = ref[side], got[side]
+                gaps = np.diff(ref_t)
+                m = match_strikes(got_t, ref_t, 0.5 * np.median(gaps) if len(gaps) else 0.5)
+                row["reference"] += len(ref_t)
                 row["found"] += int(np.sum(np.abs(m.offsets) <= 1.0 / fps + 1e-9))
                 row["extras"] += int(m.extras.sum())
-    return len(files), totals
+                gap = (np.abs(got_t[:, None] - ref_t[None]).min(axis=1) if len(ref_t)
+                       else np.full(len(got_t), np.inf))
+                confidence["agreeing"].extend(got_c[gap <= 1.0 / fps + 1e-9])
+                confidence["spurious"].extend(got_c[gap > SPURIOUS_S])
+    return len(files), totals, confidence
+
+
+def print_confidence(confidence):
+    """How often agreeing and spurious contacts are flagged doubtful."""
+    for kind, values in confidence.items():
+        v = np.asarray(values)
+        if len(v):
+            print(f"confidence of {kind} contacts: {len(v)}, median {np.median(v):.2f}, "
+                  f"{100 * np.mean(v < DOUBTFUL_BELOW):.1f} % below {DOUBTFUL_BELOW} (doubtful)")
 
 
 def main(argv=None):
@@ -241,13 +260,14 @@ def main(argv=None):
     print_gait(results, groups)
     report = {"gait": results, "markers": args.markers}
     if args.mocap:
-        n, totals = check_mocap(args.mocap, args.mocap_limit)
+        n, totals, confidence = check_mocap(args.mocap, args.mocap_limit)
         print(f"\n== mocap consistency: {n} clips of {args.mocap} "
               f"(reference = contacts of each clip as recorded) ==")
         for name, row in totals.items():
             found = (f"{row['found']}/{row['reference']} found within +-1 frame, "
                      f"{row['extras']} extras, " if name != "recorded" else "")
             print(f"{name:<16} {found}{row['not_alternating']} clips not alternating L/R")
+        print_confidence(confidence)
         report["mocap"] = {"clips": n, **totals}
     if args.report:
         with open(args.report, "w") as fh:

@@ -14,8 +14,8 @@ minimum and coming down no further). A heel strike lands on the heel, a toe-firs
 dance) on the toe. Thresholds are relative to the leg's length and to the clip's own swing
 speed, so one setting fits slow, brisk, running, backward, sideways and dance clips.
 
-Every contact has a confidence in [0, 1]: high when the swing before it was clear, the descent
-ended sharply and the stance is as long as its neighbours' rhythm suggests.
+Every contact has a confidence in [0, 1]: high when the swing before it lifted and travelled
+clearly, the landing agrees with the stance start and the step keeps its neighbours' rhythm.
 """
 from dataclasses import dataclass
 
@@ -184,23 +184,23 @@ def _arrival(heights, settled, speeds, start, swing_speed, fps, leg_length):
     return min(landed) if landed else None
 
 
-def _confidence(contacts, stances, heights, travel, fps, leg_length):
+def _confidence(contacts, stances, lift, travel, fps, leg_length):
     """Confidence in [0, 1] of each contact: its weakest cue times its rhythm.
 
-    Cues: the swing before it travelled clearly, the foot came down into it, and the landing
-    agrees with the stance start; rhythm: the intervals to its neighbours match the median.
+    Cues: the swing before it lifted the foot and travelled clearly (twice and three times
+    the least that counts), and the landing agrees with the stance start; rhythm: the
+    intervals to its neighbours match the median one.
     """
     n = len(contacts)
     if n == 0:
         return np.zeros(0)
     starts = np.array([s for s, _, _, _ in stances])
     swing_from = np.array([f for _, _, f, _ in stances])
-    lowest = heights.min(axis=0)
-    before = np.maximum(contacts - int(round(0.1 * fps)), 0)
-    drop = (lowest[before] - lowest[contacts]) / (0.5 * HEIGHT_TOLERANCE * leg_length)
+    peak = np.array([lift[f:s + 1].max() for s, _, f, _ in stances])
+    lifted = peak / (2 * MIN_SWING_LIFT * leg_length)
     swing = (travel[starts] - travel[swing_from]) / (3 * MIN_SWING_TRAVEL * leg_length)
     agree = 1.0 - np.abs(contacts - starts) / (LANDING_SEARCH_S * fps)
-    cues = np.clip(np.stack([drop, swing, agree]), 0.0, 1.0).min(axis=0)
+    cues = np.clip(np.stack([lifted, swing, agree]), 0.0, 1.0).min(axis=0)
     if n < 3:
         return cues
     gaps = np.diff(contacts).astype(np.float64)
@@ -236,7 +236,8 @@ def find_contacts(foot, toe=None, fps=30.0, up=(0.0, 0.0, 1.0), leg_length=None)
     planted = (heights < HEIGHT_TOLERANCE * leg_length) & (speeds < SPEED_FRACTION * swing_speed)
     # distance travelled over the ground (not with the belt), in the positions' unit
     travel = np.concatenate(([0.0], np.cumsum(speeds[0][:-1]) * leg_length / fps))
-    stances = _stances(planted.any(axis=0), travel, heights.max(axis=0), fps, leg_length)
+    lift = heights.max(axis=0)
+    stances = _stances(planted.any(axis=0), travel, lift, fps, leg_length)
     ahead = max(1, int(round(SETTLE_S * fps)))
     settled = np.stack([np.lib.stride_tricks.sliding_window_view(
         np.pad(h, (0, ahead), mode="edge"), ahead + 1).min(axis=1) for h in fine])
@@ -250,7 +251,7 @@ def find_contacts(foot, toe=None, fps=30.0, up=(0.0, 0.0, 1.0), leg_length=None)
     # a landing never goes back past the contact before it
     keep = frames > np.maximum.accumulate(np.concatenate(([-1], frames[:-1])))
     frames, stances = frames[keep], [s for s, k in zip(stances, keep) if k]
-    confidence = _confidence(frames, stances, heights, travel, fps, leg_length)
+    confidence = _confidence(frames, stances, lift, travel, fps, leg_length)
     return Contacts(frames, confidence)
 
 
