@@ -250,11 +250,27 @@ def print_confidence(confidence):
 
 def main(argv=None):
     args = parse(argv)
-    strikes, people = read_truth(args.truth)
+    try:
+        import ezc3d  # noqa: F401
+    except ImportError:
+        print("evaluate_contacts: needs the C3D reader ezc3d: pip install -r "
+              "scripts/evaluation-requirements.txt (in a venv of your own)", file=sys.stderr)
+        return 1
+    try:
+        strikes, people = read_truth(args.truth)
+    except (OSError, KeyError, ValueError) as err:
+        print(f"evaluate_contacts: cannot read the labelled strikes {args.truth}: {err}",
+              file=sys.stderr)
+        return 1
     holdout = set(args.holdout.split(",")) if args.holdout else set()
     groups = {"held-out": holdout & set(people.values()),
               "tuning": set(people.values()) - holdout}
-    results = score_gait(args, strikes, people)
+    try:
+        results = score_gait(args, strikes, people)
+    except (OSError, KeyError) as err:
+        print(f"evaluate_contacts: a trial cannot be scored (missing file or marker): {err}",
+              file=sys.stderr)
+        return 1
     print(f"contacts vs force plates ({args.truth}), foot point: {args.markers} marker; "
           f"hits = fraction of labelled strikes within the tolerance")
     print_gait(results, groups)
