@@ -292,8 +292,8 @@ def test_panel_draws_controls_and_error_readout(walker):
     scene.frame_set(120)
     show(arm)
     log = []
-    panel = type("P", (), {"layout": RecordingLayout(log),
-                           "_draw_readout": staticmethod(bpy.types.DEFTNET_PT_ghosts._draw_readout)})()
+    readout = staticmethod(bpy.types.DEFTNET_PT_ghosts._draw_readout)
+    panel = type("P", (), {"layout": RecordingLayout(log), "_draw_readout": readout})()
     bpy.types.DEFTNET_PT_ghosts.draw(panel, bpy.context)
     ops = {x[1] for x in log if x[0] == "operator"}
     assert {"deftnet.show_ghosts", "deftnet.clear_ghosts", "deftnet.bake_predictions"} <= ops

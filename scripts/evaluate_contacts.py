@@ -27,6 +27,7 @@ contacts that agree with the reference and the spurious ones.
 import argparse
 import csv
 import glob
+import importlib.util
 import json
 import os
 import sys
@@ -101,7 +102,8 @@ def read_c3d(path):
 
 
 def belt_velocity(markers, fps):
-    """A treadmill belt's velocity for this trial: the pelvis' mean horizontal velocity, reversed."""
+    """A treadmill belt's velocity for this trial: the pelvis' mean horizontal velocity,
+    reversed."""
     pelvis = np.mean([markers[m] for m in ("LASI", "RASI", "LPSI", "RPSI") if m in markers], 0)
     v = (pelvis[-1] - pelvis[0]) / ((len(pelvis) - 1) / fps)
     v[2] = 0.0
@@ -250,9 +252,7 @@ def print_confidence(confidence):
 
 def main(argv=None):
     args = parse(argv)
-    try:
-        import ezc3d  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("ezc3d") is None:
         print("evaluate_contacts: needs the C3D reader ezc3d: pip install -r "
               "scripts/evaluation-requirements.txt (in a venv of your own)", file=sys.stderr)
         return 1
