@@ -32,11 +32,14 @@ the joints found from its structure. ``--foot BONE`` overrides the right ankle.
 
 Report (``--report FILE.json``): ``{"results": [{"input", "ok", "error", "armature",
 "source_action", "action", "fps", "contacts", "cycle_lengths", "period", "frames",
-"output", "contacts_file", "mapping", "mapping_confidence"}, ...]}``, one entry per action
-(one per input when it fails before an armature is found); ``contacts`` are source frames,
-``frames`` is
+"output", "contacts_file", "mapping", "mapping_confidence", "contact_confidence",
+"left_contacts", "left_contact_confidence"}, ...]}``, one entry per action (one per input
+when it fails before an armature is found); ``contacts`` are source frames, ``frames`` is
 the new action's [first, last] frame; ``mapping`` is {joint: bone} used (null when the rig
 cannot be mapped), ``mapping_confidence`` 'preset', 'high', 'medium', 'low' or 'edited'.
+``left_contacts`` are the left foot's (markers on the action, else detected; reported,
+never used for retiming); a ``*_confidence`` list holds one value in [0, 1] per contact,
+null for a contact that was given or marked by hand.
 Exit status: 0 when every input succeeded, 1 when any failed (the others are still done),
 2 on bad usage (one line on stderr).
 
@@ -216,15 +219,33 @@ class Batch:
 
     # ---- one action ---------------------------------------------------------------------
     def contacts_for(self, obj, action):
+        """{'R': (frames, confidences), 'L': (...)}: the right foot's given, on markers or
+        detected, the left foot's on markers or detected ([] when the rig has none); a
+        confidence is None for a contact that was not detected."""
         args = self.args
+        found = {}
         if args.contacts is not None:
-            return list(args.contacts), "given"
-        if not args.detect:
-            existing = self.markers.get_contacts(action)
-            if len(existing):
-                return [int(f) for f in existing], "markers"
-        found = self.pipeline.detect(obj, action, self.mapping_for(obj))
-        return [int(f) for f in found], "detected"
+            found["R"] = (list(args.contacts), [None] * len(args.contacts))
+        for side in ("R", "L"):
+            existing = [int(f) for f in self.markers.get_contacts(action, side)]
+            if side not in found and existing and not args.detect:
+                stored = self.markers.get_confidence(action, side)
+                found[side] = (existing, [stored.get(f) for f in existing])
+        missing = [side for side in ("R", "L") if side not in found]
+        if not missing:
+            return found
+        try:
+            detected = self.pipeline.detect_feet(obj, action, self.mapping_for(obj),
+                                                 with_left="L" in missing)
+        except self.user_errors:
+            if "R" in missing:
+                raise
+            detected = {}                       # the left foot is only reported
+        for side in missing:
+            c = detected.get(side)
+            found[side] = (([int(f) for f in c.frames], [round(float(x), 3) for x in c.confidence])
+                           if c is not None else ([], []))
+        return found
 
     def mapping_for(self, obj):
         """{joint: bone} given on the command line for ``obj`` (None: the rig's own)."""
@@ -258,8 +279,10 @@ class Batch:
         entry.update(armature=obj.name, source_action=action.name,
                      fps=self.anim_io.scene_fps(self.bpy.context.scene))
         self.record_mapping(obj, entry)
-        contacts, _how = self.contacts_for(obj, action)
-        entry["contacts"] = contacts
+        found = self.contacts_for(obj, action)
+        contacts = found["R"][0]
+        entry.update(contacts=contacts, contact_confidence=found["R"][1],
+                     left_contacts=found["L"][0], left_contact_confidence=found["L"][1])
         if args.bpm is not None:
             mode, kw = "BPM", dict(bpm=args.bpm, beats_per_cycle=args.beats_per_cycle)
         elif args.period is not None:
@@ -407,7 +430,8 @@ def _entry(path):
     return {"input": path, "ok": False, "error": None, "armature": None, "source_action": None,
             "action": None, "fps": None, "contacts": None, "cycle_lengths": None,
             "period": None, "frames": None, "output": None, "contacts_file": None,
-            "mapping": None, "mapping_confidence": None}
+            "mapping": None, "mapping_confidence": None, "contact_confidence": None,
+            "left_contacts": None, "left_contact_confidence": None}
 
 
 def main(argv=None):

@@ -114,17 +114,38 @@ def leg_length(obj, foot, hip):
     return float(np.linalg.norm(np.array(bones[foot].head_local) - np.array(bones[hip].head_local)))
 
 
-def detect(obj, action=None, mapping=None):
-    """Detected right-foot contact frames of ``action`` on armature ``obj`` (bones from
-    :func:`rig_mapping` with ``mapping``)."""
+def _legs(obj, mapping, with_left):
+    """{side: (ankle, toe, hip)} of the right leg and, when the rig maps one, the left leg."""
+    legs = {"R": foot_bones(obj, "r", mapping)}
+    if with_left:
+        try:
+            legs["L"] = foot_bones(obj, "l", mapping)
+        except MappingError:
+            pass                      # a rig without a left foot: right-foot contacts only
+    return legs
+
+
+def detect_feet(obj, action=None, mapping=None, with_left=True):
+    """{'R': Contacts, 'L': Contacts} (left only when the rig has a left foot) of ``action``,
+    ``frames`` in the action's frames (bones from :func:`rig_mapping` with ``mapping``);
+    :class:`core.contacts.Contacts` holds a confidence each."""
     motion, _ = anim_io.read_motion(obj, action)
-    foot, toe, hip = foot_bones(obj, "r", mapping)
-    motion = subset(motion, [foot, toe, hip])              # FK of the leg chain only
+    legs = _legs(obj, mapping, with_left)
+    motion = subset(motion, [b for leg in legs.values() for b in leg])   # FK of the legs only
     heads = joint_positions(motion)
-    found = core_contacts.detect_contacts(
-        heads[:, motion.bone_index(foot)], heads[:, motion.bone_index(toe)], fps=motion.fps,
-        up=armature_up(obj), leg_length=leg_length(obj, foot, hip))
-    return (found + motion.frame_start).astype(np.int64)
+    up = armature_up(obj)
+    found = {}
+    for side, (foot, toe, hip) in legs.items():
+        c = core_contacts.find_contacts(heads[:, motion.bone_index(foot)],
+                                        heads[:, motion.bone_index(toe)], fps=motion.fps, up=up,
+                                        leg_length=leg_length(obj, foot, hip))
+        found[side] = core_contacts.Contacts(c.frames + motion.frame_start, c.confidence)
+    return found
+
+
+def detect(obj, action=None, mapping=None):
+    """Detected right-foot contact frames of ``action`` on armature ``obj``."""
+    return detect_feet(obj, action, mapping, with_left=False)["R"].frames
 
 
 def root_index(motion):
