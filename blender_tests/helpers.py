@@ -97,3 +97,17 @@ class RecordingLayout:
     def template_list(self, list_type, list_id, data, name, active_data, active_name, **kwargs):
         assert hasattr(bpy.types, list_type) and hasattr(active_data, active_name), list_type
         self.log.append(("list", list_type))
+
+
+def load_script(name):
+    """``scripts/<name>.py`` imported as a module (its ``main`` can be called in-process)."""
+    import importlib.util
+    import sys
+    spec = importlib.util.spec_from_file_location(f"deftnet_{name}",
+                                                  os.path.join(ROOT, "scripts", f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    if os.path.join(ROOT, "scripts") not in sys.path:
+        sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    spec.loader.exec_module(module)
+    return module
+

@@ -11,7 +11,7 @@ import bpy
 import numpy as np
 import pytest
 
-from helpers import ROOT, SAMPLE_RIGS, activate, installed
+from helpers import ROOT, SAMPLE_RIGS, activate, installed, load_script
 
 anim_io = installed("blender.anim_io")
 exchange = installed("blender.exchange")
@@ -187,3 +187,25 @@ def test_render_grid_reads_fbx_and_glb(tmp_path, fixtures):
         code, out = run(tmp_path, GRID, fixtures[name][0], "--output", tmp_path / f"{name}.png")
         assert code == 0, out
         assert (tmp_path / f"{name}.png").stat().st_size > 1000
+
+
+def test_evaluate_scores_an_fbx_as_the_same_motion_in_bvh(tmp_path, fixtures):
+    """evaluate.py reads FBX through Blender and BVH directly: one motion, one score."""
+    bvh = installed("core.bvh")
+    (tmp_path / "fbx").mkdir()
+    (tmp_path / "bvh").mkdir()
+    shutil.copy(fixtures["unreal_fbx"][0], tmp_path / "fbx" / "walk.fbx")
+    exchange.open_input(str(fixtures["unreal_fbx"][0]))
+    obj = _armature()
+    out = tmp_path / "bvh" / "walk.bvh"
+    exchange.export_motion(str(out), "bvh", [obj], [obj.animation_data.action])
+    out.write_text(bvh.transform_bvh(out.read_text(), 100.0 * np.eye(3)))    # m -> cm, as BVH
+    evaluate = load_script("evaluate")
+    args = ["--models", "zero_velocity,constant_velocity", "--all-files", "--frames", "10"]
+    from_bvh = evaluate.main(["--data", str(tmp_path / "bvh"), *args])
+    from_fbx = evaluate.main(["--data", str(tmp_path / "fbx"), *args])
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert from_fbx["windows"] == from_bvh["windows"] > 0
+    for model in ("zero_velocity", "constant_velocity"):
+        np.testing.assert_allclose(from_fbx["mpjpe_mm"][model], from_bvh["mpjpe_mm"][model],
+                                   rtol=1e-3)

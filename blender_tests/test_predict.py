@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
-from helpers import MOCAP, installed, write_cmu_original_bvh
+from helpers import MOCAP, installed, load_script, write_cmu_original_bvh
 
 predict = installed("core.predict")
 features = installed("core.features")
@@ -285,18 +285,6 @@ def test_32_joint_metric_hand_computed_on_fk_of_written_files(tmp_path):
     assert np.allclose(metrics.mpjpe32_per_window(pred, gt32), by_hand)
 
 
-def _load_evaluate():
-    import importlib.util
-    import sys
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location("deftnet_evaluate",
-                                                  os.path.join(root, "scripts", "evaluate.py"))
-    module = importlib.util.module_from_spec(spec)
-    sys.path.insert(0, os.path.join(root, "scripts"))
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_evaluate_h36m_22_joint_model_dir_reports_the_32_joint_metric(tmp_path, capsys):
     """A model dir for the H3.6M 22 joints (baselines only: no torch here) is scored the
     paper's way; zero velocity matches a direct 32-joint computation on the same windows."""
@@ -312,7 +300,7 @@ def test_evaluate_h36m_22_joint_model_dir_reports_the_32_joint_metric(tmp_path, 
                split=dict(h36m.split_for(["walking"]), actions=["walking"]))
     (tmp_path / "models").mkdir()
     (tmp_path / "models" / "models.json").write_text(json.dumps(cfg))
-    rep = _load_evaluate().main(["--data", str(data), "--format", "h36m", "--skeleton", sk_path,
+    rep = load_script("evaluate").main(["--data", str(data), "--format", "h36m", "--skeleton", sk_path,
                                  "--model-dir", str(tmp_path / "models"),
                                  "--models", "zero_velocity,constant_velocity"])
     assert rep["skeleton"] == "h36m22" and rep["metric"].startswith("the paper's 32-joint")
@@ -360,7 +348,7 @@ def test_evaluate_script_h36m_protocol_on_written_files(tmp_path, capsys):
     (tmp_path / "anchors.csv").write_text(
         "File,Period,mp4,mp4,Start\n"
         f"walking1_s5.txt,55,a,b,{frames}\nwalking2_s5.txt,55,a,b,{frames}\n")
-    module = _load_evaluate()
+    module = load_script("evaluate")
     report = tmp_path / "r.json"
     module.main(["--data", str(tmp_path), "--format", "h36m", "--skeleton", sk_path,
                  "--anchors", str(tmp_path / "anchors.csv"), "--both", "--report", str(report),
@@ -388,7 +376,7 @@ def test_evaluate_refuses_clips_too_short_for_any_window(tmp_path):
     error instead of an empty table."""
     import shutil
     shutil.copy(os.path.join(MOCAP, "cmu_cc", "003_01.bvh"), tmp_path / "short.bvh")
-    evaluate = _load_evaluate()
+    evaluate = load_script("evaluate")
     common = ["--data", str(tmp_path), "--format", "bvh", "--all-files", "--threads", "1"]
     rep = evaluate.main(common + ["--models", "constant_velocity,histrep"])
     assert rep["windows"] > 0 and len(rep["mpjpe_mm"]["histrep"]) == 25
@@ -406,7 +394,7 @@ def test_evaluate_maps_cmu_original_naming_and_takes_a_mapping(tmp_path):
     (tmp_path / "b").mkdir()
     write_cmu_original_bvh(source, tmp_path / "a" / "renamed.bvh")
     shutil.copy(source, tmp_path / "b" / "original.bvh")
-    evaluate = _load_evaluate()
+    evaluate = load_script("evaluate")
     common = ["--format", "bvh", "--all-files", "--threads", "1", "--models",
               "constant_velocity"]
     presets = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),

@@ -5,7 +5,9 @@
         [--report FILE.json] [--plot FILE.png] [--model-dir DIR]
 
 ``--format bvh`` evaluates the test part of the models' split (``models.json``) found under
-DIR (every BVH when none matches, or with ``--all-files``); ``--format h36m`` reads the
+DIR (every file when none matches, or with ``--all-files``): .bvh files are read directly,
+.fbx/.glb/.gltf through Blender's own importers (run this script with the bpy wheel's
+Python for those; their first animated armature's active action is scored); ``--format h36m`` reads the
 exponential-map layout (S*/<action>_<subact>.txt) and uses the paper's test subject S5 and
 256 seeded windows per action. Every model is scored on the *same* windows: those with
 enough history for the most demanding requested model (DeFT's dual window). With models
@@ -34,9 +36,10 @@ from deftnet_addon.core import h36m, h36m_clips, h36m_layout, mocap  # noqa: E40
 from deftnet_addon.core.anchors import read_anchors               # noqa: E402
 from deftnet_addon.core.config import history_shift, load_config, skeleton_of  # noqa: E402
 from deftnet_addon.core.metrics import mpjpe32_per_window, mpjpe_per_window  # noqa: E402
-from deftnet_addon.core.rig_presets import load_preset            # noqa: E402
+from deftnet_addon.core.rig_presets import fit_preset, load_preset  # noqa: E402
 
 ALL_MODELS = ("zero_velocity", "constant_velocity", "histrep", "deftnet")
+MOTION_FILES = (".bvh", ".fbx", ".glb", ".gltf")      # --format bvh: FBX/glTF through Blender
 TABLE_FRAMES = (1, 3, 5, 8, 9, 10, 15, 20, 25)       # the paper's Table 1 frames first
 SHARED_SKELETON = os.path.join(_repo.ROOT, "..", "shared", "data", "h36m_skeleton.json")
 METRIC_19 = "mean Euclidean error over the 19 canonical joints (mm), hips trajectory included"
@@ -84,17 +87,42 @@ def parse(argv=None):
 
 
 # ---------------------------------------------------------------- clips
+def blender_clip(path, cfg, retimed, mapping=None):
+    """A Clip of an FBX or glTF file, read through Blender's own importer (the bpy wheel);
+    joints from ``mapping`` over the rig's mapping table, else from its structure."""
+    try:
+        import _bpy_env
+        bpy = _bpy_env.start_bpy()
+    except ImportError:
+        raise ValueError("reading .fbx/.glb/.gltf needs Blender's bpy module "
+                         "(run evaluate.py with the bpy wheel's Python)") from None
+    from deftnet_addon.blender import anim_io, exchange, pipeline
+    exchange.open_input(path)
+    obj = exchange.animated_armatures()[0]
+    motion, _ = anim_io.read_motion(obj)
+    preset = fit_preset(mapping, obj.data.bones.keys()) if mapping else None
+    return mocap.clip_from_motion(
+        motion, os.path.basename(path), pipeline.rig_mapping(obj, preset), cfg["fps"], retimed,
+        1000.0 * bpy.context.scene.unit_settings.scale_length, np.array(obj.matrix_world), 2)
+
+
+def load_clip(path, cfg, retimed, mapping=None):
+    """A Clip of a BVH (read directly) or of an FBX/glTF (through Blender)."""
+    if path.lower().endswith(".bvh"):
+        return mocap.load_bvh_clip(path, cfg["fps"], retimed, mapping=mapping)
+    return blender_clip(path, cfg, retimed, mapping)
+
+
 def bvh_clips(args, cfg, retimed):
-    files = mocap.list_bvh(args.data)
+    files = mocap.list_bvh(args.data, MOTION_FILES)
     if not files:
-        raise SystemExit(f"no .bvh files under {args.data}")
+        raise SystemExit(f"no {', '.join(MOTION_FILES)} files under {args.data}")
     test = [f for f in files if mocap.split_of(f, cfg.get("split", {})) == args.part]
     chosen = files if (args.all_files or not test) else test
     clips = []
     for rel in chosen:
         try:
-            c = mocap.load_bvh_clip(os.path.join(args.data, rel), cfg["fps"], retimed,
-                                    mapping=args.mapping_joints)
+            c = load_clip(os.path.join(args.data, rel), cfg, retimed, args.mapping_joints)
         except ValueError as exc:
             print(f"  skipped {rel}: {exc}", file=sys.stderr)
             continue

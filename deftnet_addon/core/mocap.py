@@ -15,6 +15,7 @@ import numpy as np
 from .bvh import read_bvh
 from .contacts import detect_contacts
 from .features import canonical_positions, resample, world_to_yup_mm
+from .motion import transform_points
 from .period import estimate_period, period_from_contacts
 from .retime import resolve_period, retime_motion
 from .rig_mapping import map_motion
@@ -61,23 +62,38 @@ def load_bvh_clip(path, model_fps=25.0, retimed=False, unit_to_mm=10.0, mapping=
         mapping = map_motion(motion).bones
     else:
         mapping = fit_preset(mapping, motion.bone_names)
-    world = canonical_positions(motion, mapping)
-    contacts = right_foot_contacts(world, motion.fps)
-    name = os.path.basename(path)
+    return clip_from_motion(motion, os.path.basename(path), mapping, model_fps, retimed,
+                            unit_to_mm)
+
+
+def clip_from_motion(motion, name, mapping, model_fps=25.0, retimed=False, unit_to_mm=10.0,
+                     to_world=None, up_axis=1):
+    """A :class:`Clip` of ``motion`` with the canonical joints at ``mapping`` {joint: bone}.
+
+    to_world: 4x4 matrix from the motion's space to a world whose up axis is ``up_axis``
+    (identity: the motion is in a Y-up world, as a BVH is); unit_to_mm: millimetres per unit
+    of that world. Raises ValueError as :func:`load_bvh_clip` does.
+    """
+    to_world = np.eye(4) if to_world is None else np.asarray(to_world, dtype=np.float64)
+    up = np.eye(3)[up_axis]
+    up_motion = np.linalg.solve(to_world[:3, :3], up)
+    world_of = lambda m: transform_points(to_world, canonical_positions(m, mapping))
+    world = world_of(motion)
+    contacts = right_foot_contacts(world, motion.fps, up=up)
     if retimed:
         if len(contacts) < 2:
             raise ValueError(f"{name}: fewer than two right-foot contacts, cannot re-time")
         period_src = resolve_period(contacts.astype(np.float64))
         result = retime_motion(motion, contacts.astype(np.float64), period_src,
-                               up=(0.0, 1.0, 0.0))
-        world = canonical_positions(result.motion, mapping)
+                               up=tuple(up_motion / np.linalg.norm(up_motion)))
+        world = world_of(result.motion)
         contacts = np.asarray(result.contacts, np.float64) - result.contacts[0]
         period, source = period_src * model_fps / motion.fps, "retimed"
     else:
         period = period_from_contacts(contacts, motion.fps, model_fps)
         source = "contacts"
     pos = world_to_yup_mm(resample(world, motion.fps, model_fps, end_aligned=False),
-                          1, unit_to_mm)
+                          up_axis, unit_to_mm)
     if period is None:
         period, _ = estimate_period(pos, model_fps)
         source = "estimated"
@@ -85,12 +101,12 @@ def load_bvh_clip(path, model_fps=25.0, retimed=False, unit_to_mm=10.0, mapping=
                 np.asarray(contacts, np.float64) * model_fps / motion.fps, motion.fps, retimed)
 
 
-def list_bvh(root):
-    """Sorted relative paths of the .bvh files under ``root``."""
+def list_bvh(root, extensions=(".bvh",)):
+    """Sorted relative paths of the motion files under ``root`` (.bvh by default)."""
     out = []
     for folder, _, files in os.walk(root):
         for f in files:
-            if f.lower().endswith(".bvh"):
+            if f.lower().endswith(extensions):
                 out.append(os.path.relpath(os.path.join(folder, f), root))
     return sorted(out)
 
