@@ -34,6 +34,19 @@ def fail(prog: str, err) -> int:
     return 1
 
 
+def leave(code: int) -> None:
+    """Exit with ``code``. Under the bpy wheel (bpy imported into plain Python) the process
+    leaves without interpreter teardown: the 4.2 wheel crashes at exit once an add-on (the
+    FBX or glTF importer) has registered operators, which would turn a success into a
+    segfault. Everything is written and flushed before that."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    inside_blender = os.path.basename(sys.argv[0]).lower().startswith("blender")
+    if "bpy" in sys.modules and not inside_blender:
+        os._exit(code)
+    sys.exit(code)
+
+
 def same_file(a: str, b: str) -> bool:
     """True when paths ``a`` and ``b`` name the same file (existing or not)."""
     try:

@@ -383,5 +383,11 @@ if __name__ == "__main__":
     from deftnet_addon.core.errors import DeftNetError
     try:
         main()
+        code = 0
     except (DeftNetError, OSError, ValueError) as exc:     # bad data, files or settings
-        sys.exit(_cli.fail("evaluate.py", exc))
+        code = _cli.fail("evaluate.py", exc)
+    except SystemExit as exc:                 # usage (2) and the one-line stops above (text)
+        if isinstance(exc.code, str):
+            print(exc.code, file=sys.stderr)
+        code = exc.code if isinstance(exc.code, int) else 1
+    _cli.leave(code)
