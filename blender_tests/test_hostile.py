@@ -372,8 +372,8 @@ def test_untrusted_blend_scripts_never_run_even_with_auto_run_on(tmp_path, hosti
         assert code == 0, out
     assert not flag.exists()
     # the control: the same file opened with scripts allowed does run them
-    probe = ("import bpy, sys; bpy.ops.wm.open_mainfile(filepath=sys.argv[1], "
-             "use_scripts=True)")
+    probe = ("import bpy, os, sys; bpy.ops.wm.open_mainfile(filepath=sys.argv[1], "
+             "use_scripts=True); os._exit(0)")      # the 4.5 wheel hangs at exit after that
     subprocess.run([sys.executable, "-c", probe, str(hostile["files"]["scripted"])],
                    env=dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user")),
                    capture_output=True, timeout=300)
