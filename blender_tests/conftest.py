@@ -1,25 +1,38 @@
-"""Test session set-up: build the real extension zip, install it into a temporary Blender
-user folder and enable it; every test then talks to the *installed* package."""
+"""Test session set-up.
+
+In background Blender (a Python with the bpy wheel, as CI runs it): build the real extension
+zip, install it into a temporary Blender user folder and enable it; every test then talks to the
+*installed* package. In a plain Python without bpy (numpy, onnxruntime and pytest suffice):
+only the pure-core modules ``test_*_core.py`` are collected, against the repository's package,
+and run in seconds."""
 import glob
+import importlib.util
 import os
 import subprocess
 import sys
 import tempfile
 
-USER_DIR = tempfile.mkdtemp(prefix="deftnet_user_")
-os.environ["BLENDER_USER_RESOURCES"] = USER_DIR       # before bpy: never touch ~/.config
+import pytest
 
-import bpy  # noqa: E402
-import addon_utils  # noqa: E402  (importable once bpy has set up its paths)
-import pytest  # noqa: E402
+HERE = os.path.dirname(os.path.abspath(__file__))
+IN_BLENDER = importlib.util.find_spec("bpy") is not None
+if not IN_BLENDER:
+    collect_ignore = [name for name in os.listdir(HERE)
+                      if name.startswith("test_") and name.endswith(".py")
+                      and not name.endswith("_core.py")]
+else:
+    USER_DIR = tempfile.mkdtemp(prefix="deftnet_user_")
+    os.environ["BLENDER_USER_RESOURCES"] = USER_DIR       # before bpy: never touch ~/.config
+    import bpy
+    import addon_utils  # importable once bpy has set up its paths
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, HERE)
 from helpers import PKG, ROOT  # noqa: E402
 
 
 def _install_extension():
     dist = os.path.join(USER_DIR, "dist")
-    subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "build_extension.py"),
+    subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "dev", "build_extension.py"),
                     "--output-dir", dist], check=True, stdout=subprocess.DEVNULL)
     (zip_path,) = glob.glob(os.path.join(dist, "deftnet-*.zip"))
     result = bpy.ops.extensions.package_install_files(
@@ -29,7 +42,7 @@ def _install_extension():
     return zip_path
 
 
-EXTENSION_ZIP = _install_extension()
+EXTENSION_ZIP = _install_extension() if IN_BLENDER else None
 
 
 @pytest.fixture(scope="session")
@@ -56,6 +69,8 @@ def pytest_unconfigure(config):
     """Leave without Blender's interpreter teardown: the bpy 4.2 wheel segfaults at exit once
     any Python operator has been registered (even a trivial one, with no add-on involved), which
     would turn a green run into exit 139. The report is already printed; keep pytest's status."""
+    if not IN_BLENDER:
+        return
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(_exit_status["code"])

@@ -1,13 +1,18 @@
-"""Shared helpers of the test suite: the installed package, data locations, scene set-up."""
+"""Shared helpers of the test suite: the installed package, data locations, scene set-up.
+(``bpy`` is imported where a helper needs it: the pure-core modules also run without Blender.)"""
 import importlib
+import importlib.util
 import os
 import re
+import sys
 
-import bpy
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PKG = "bl_ext.user_default.deftnet"
+# the installed extension in Blender; the repository's package in a plain Python (pure core only)
+PKG = "bl_ext.user_default.deftnet" if importlib.util.find_spec("bpy") else "deftnet_addon"
+if ROOT not in sys.path:
+    sys.path.append(ROOT)
 SAMPLE_RIGS = os.path.join(ROOT, "sample_rigs")
 MOCAP = os.environ.get("DEFTNET_MOCAP",
                        os.path.join(os.path.dirname(ROOT), "shared", "data", "mocap"))
@@ -35,19 +40,32 @@ def write_cmu_original_bvh(source, path):
     return path
 
 
+def same_rotation(a, b, atol=1e-6):
+    """Whether quaternion arrays ``a`` and ``b`` give the same rotations (q and -q are one)."""
+    return np.all(np.minimum(np.abs(a - b).max(-1), np.abs(a + b).max(-1)) < atol)
+
+
 def installed(name=""):
     """A module of the installed extension, e.g. ``installed("core.retime")``."""
     return importlib.import_module(f"{PKG}.{name}" if name else PKG)
 
 
+def repository(name):
+    """A module of the repository's ``deftnet_addon`` (not installed), e.g. the training- and
+    evaluation-only ``repository("core.mocap")`` that the extension zip leaves out."""
+    return importlib.import_module(f"deftnet_addon.{name}")
+
+
 def import_bvh(path):
     """Import a BVH with Blender's importer into the current scene; return the armature."""
+    import bpy
     bpy.ops.import_anim.bvh(filepath=path, update_scene_fps=True, update_scene_duration=True)
     return bpy.context.active_object
 
 
 def activate(obj):
     """Make ``obj`` the only selected, active object."""
+    import bpy
     for other in bpy.context.view_layer.objects:
         other.select_set(False)
     obj.select_set(True)
@@ -89,21 +107,22 @@ class RecordingLayout:
         self.log.append(("label", text))
 
     def operator(self, idname, **kwargs):
+        import bpy
         module, name = idname.split(".")
         assert hasattr(getattr(bpy.ops, module), name), idname
         self.log.append(("operator", idname, kwargs.get("icon")))
         return type("Props", (), {})()
 
     def template_list(self, list_type, list_id, data, name, active_data, active_name, **kwargs):
+        import bpy
         assert hasattr(bpy.types, list_type) and hasattr(active_data, active_name), list_type
         self.log.append(("list", list_type))
 
 
 def load_script(name):
-    """``scripts/<name>.py`` imported as a module (its ``main`` can be called in-process)."""
-    import importlib.util
-    import sys
-    spec = importlib.util.spec_from_file_location(f"deftnet_{name}",
+    """``scripts/<name>.py`` (e.g. ``"batch_retime"``, ``"dev/evaluate_contacts"``) imported
+    as a module (its ``main`` can be called in-process)."""
+    spec = importlib.util.spec_from_file_location(f"deftnet_{os.path.basename(name)}",
                                                   os.path.join(ROOT, "scripts", f"{name}.py"))
     module = importlib.util.module_from_spec(spec)
     if os.path.join(ROOT, "scripts") not in sys.path:

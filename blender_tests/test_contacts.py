@@ -9,13 +9,13 @@ import bpy
 import numpy as np
 import pytest
 
-from helpers import ROOT, SAMPLE_RIGS, RecordingLayout, installed
+from helpers import SAMPLE_RIGS, RecordingLayout, installed, load_script, repository
 
 anim_io = installed("blender.anim_io")
 markers = installed("blender.markers")
 pipeline = installed("blender.pipeline")
 contacts = installed("core.contacts")
-scoring = installed("core.contact_scoring")
+scoring = repository("core.contact_scoring")
 motion_core = installed("core.motion")
 
 with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as _fh:
@@ -181,11 +181,9 @@ def test_matching_detections_to_labelled_strikes():
 
 
 def test_evaluate_contacts_scores_the_force_plate_trials():
-    pytest.importorskip("ezc3d", reason="the C3D reader ezc3d (scripts/evaluation-requirements"
-                                        ".txt) is not installed in this Blender's Python")
-    import sys
-    sys.path.insert(0, os.path.join(ROOT, "scripts"))
-    import evaluate_contacts
+    pytest.importorskip("ezc3d", reason="the C3D reader ezc3d (scripts/dev/evaluation-"
+                                        "requirements.txt) is not installed in this Blender's Python")
+    evaluate_contacts = load_script("dev/evaluate_contacts")
     truth = os.path.join(evaluate_contacts.GAIT, "heel_strikes.csv")
     if not os.path.isfile(truth):
         pytest.skip(f"shared gait data not found at {truth}")

@@ -5,8 +5,9 @@ import zipfile
 
 import addon_utils
 import bpy
+import pytest
 
-from helpers import PKG, installed
+from helpers import PKG, ROOT, installed, load_script
 
 
 def test_zip_bundles_onnxruntime_for_both_pythons_and_no_numpy(extension_zip):
@@ -19,6 +20,31 @@ def test_zip_bundles_onnxruntime_for_both_pythons_and_no_numpy(extension_zip):
     assert not any("__pycache__" in n for n in names)
     manifest = zipfile.ZipFile(extension_zip).read("blender_manifest.toml").decode()
     assert 'license = ["SPDX:GPL-3.0-or-later"]' in manifest
+
+
+def test_zip_leaves_out_training_and_evaluation_files_and_every_shipped_module_imports(
+        extension_zip):
+    build = load_script("dev/build_extension")
+    names = zipfile.ZipFile(extension_zip).namelist()
+    for module in build.NOT_SHIPPED_MODULES:
+        assert f"core/{module}.py" not in names
+        assert os.path.isfile(os.path.join(ROOT, "deftnet_addon", "core", f"{module}.py"))
+    assert not [n for n in names if os.path.basename(n).startswith("evaluation")]
+    modules = [n[:-3].replace("/", ".") for n in names if n.endswith(".py")]
+    for module in modules:                      # nothing shipped needs a left-out module
+        installed("" if module == "__init__" else module.removesuffix(".__init__"))
+
+
+def test_build_refuses_a_shipped_module_that_imports_a_left_out_one(tmp_path):
+    build = load_script("dev/build_extension")
+    (tmp_path / "core").mkdir()
+    (tmp_path / "core" / "mocap.py").write_text("")
+    (tmp_path / "core" / "uses.py").write_text("from . import features, mocap\n")
+    with pytest.raises(SystemExit, match="core/uses.py imports a module that is not shipped"):
+        build._leave_out_unshipped(str(tmp_path))
+    assert not (tmp_path / "core" / "mocap.py").exists()
+    (tmp_path / "core" / "uses.py").write_text("from .h36m_layout import JOINTS\n")
+    build._leave_out_unshipped(str(tmp_path))
 
 
 def test_onnxruntime_comes_from_the_extension_wheel():

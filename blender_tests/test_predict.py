@@ -6,17 +6,17 @@ import shutil
 import numpy as np
 import pytest
 
-from helpers import MOCAP, installed, load_script, write_cmu_original_bvh
+from helpers import MOCAP, installed, load_script, repository, write_cmu_original_bvh
 
 predict = installed("core.predict")
 features = installed("core.features")
 windows = installed("core.windows")
 skeleton = installed("core.skeleton")
 bvh = installed("core.bvh")
-mocap = installed("core.mocap")
-h36m = installed("core.h36m")
+mocap = repository("core.mocap")
+h36m = repository("core.h36m")
 h36m_layout = installed("core.h36m_layout")
-anchors = installed("core.anchors")
+anchors = repository("core.anchors")
 dct = installed("core.dct")
 metrics = installed("core.metrics")
 config = installed("core.config")

@@ -11,7 +11,7 @@ import pytest
 
 from helpers import MOCAP, ROOT, SAMPLE_RIGS, activate, installed
 
-sys.path.insert(0, os.path.join(ROOT, "scripts"))
+sys.path.insert(0, os.path.join(ROOT, "scripts", "dev"))
 import rig_zoo  # noqa: E402
 
 rig_mapping = installed("core.rig_mapping")

@@ -58,6 +58,7 @@ import traceback
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _bpy_env  # noqa: E402
+import _package  # noqa: E402
 import _cli  # noqa: E402
 
 PROG = "batch_retime.py"
@@ -65,7 +66,7 @@ INPUT_EXTENSIONS = (".blend", ".bvh", ".fbx", ".glb", ".gltf")
 OUTPUT_FORMATS = ("blend", "fbx", "glb", "bvh")
 
 
-InputError = _bpy_env.InputError
+InputError = _package.InputError
 
 
 def _frames_list(text):
@@ -204,8 +205,8 @@ class Batch:
     def __init__(self, args):
         self.args = args
         self.bpy = _bpy_env.start_bpy()
-        self.pkg, self.where = _bpy_env.deftnet()
-        mod = lambda name: _bpy_env.submodule(self.pkg, name)
+        self.pkg, self.where = _package.deftnet()
+        mod = lambda name: _package.submodule(self.pkg, name)
         self.anim_io = mod("blender.anim_io")
         self.exchange = mod("blender.exchange")
         self.files = mod("blender.files")
@@ -215,7 +216,7 @@ class Batch:
         self.presets = mod("core.rig_presets")
         self.skeleton = mod("core.skeleton")
         self.preset = None
-        self.user_errors = _bpy_env.user_errors(self.pkg)
+        self.user_errors = _package.user_errors(self.pkg)
 
     # ---- one action ---------------------------------------------------------------------
     def contacts_for(self, obj, action):

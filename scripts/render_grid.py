@@ -29,6 +29,7 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _bpy_env  # noqa: E402
+import _package  # noqa: E402
 import _cli  # noqa: E402
 
 PROG = "render_grid.py"
@@ -85,11 +86,11 @@ def main(argv=None):
     if problem:
         return _cli.usage_error(PROG, problem)
     _bpy_env.start_bpy()
-    pkg, where = _bpy_env.deftnet()
-    render = _bpy_env.submodule(pkg, "blender.render")
-    output_files = _bpy_env.submodule(pkg, "core.output_files")
-    exchange = _bpy_env.submodule(pkg, "blender.exchange")
-    presets = _bpy_env.submodule(pkg, "core.rig_presets")
+    pkg, where = _package.deftnet()
+    render = _package.submodule(pkg, "blender.render")
+    output_files = _package.submodule(pkg, "core.output_files")
+    exchange = _package.submodule(pkg, "blender.exchange")
+    presets = _package.submodule(pkg, "core.rig_presets")
     print(f"render_grid: using {where}", flush=True)
     try:
         render.check_output(os.path.abspath(args.output))
@@ -103,7 +104,7 @@ def main(argv=None):
         total = time.perf_counter() - t
         if args.layout:
             output_files.write_text(args.layout, layout_json(result))
-    except _bpy_env.user_errors(pkg) as err:
+    except _package.user_errors(pkg) as err:
         return _cli.fail(PROG, err)
     cells = len(result.rows) * len(result.frames)
     print(f"render_grid: {result.path}: {len(result.rows)} rows x {len(result.frames)} frames "

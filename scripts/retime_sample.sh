@@ -4,7 +4,7 @@
 #   scripts/retime_sample.sh [OUTPUT_DIR]        (default: out/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-source scripts/venv.sh
+source scripts/dev/venv.sh
 python=$(venv_for 4.2)
 out=${1:-out}
 "$python" scripts/batch_retime.py sample_rigs/metarig_walk.blend --detect \

@@ -8,7 +8,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-source scripts/venv.sh
+source scripts/dev/venv.sh
 
 versions=("$@")
 [ ${#versions[@]} -gt 0 ] || versions=(4.2 4.5 5.0 5.3)

@@ -1,9 +1,9 @@
 """Score the contact detector against force-plate heel strikes, and check it on mocap variants.
 
-  python scripts/evaluate_contacts.py [--truth CSV] [--holdout P1,P2,...] [--markers heel|ankle]
+  python scripts/dev/evaluate_contacts.py [--truth CSV] [--holdout P1,P2,...] [--markers heel|ankle]
         [--mocap DIR] [--mocap-limit N] [--report FILE.json]
 
-Needs a C3D reader (``pip install -r scripts/evaluation-requirements.txt`` into a venv of
+Needs a C3D reader (``pip install -r scripts/dev/evaluation-requirements.txt`` into a venv of
 your own; the add-on never uses it). ``--truth`` is a CSV in the format of
 ``../shared/data/gait/fm_normative/heel_strikes.csv`` (file, subject, side, time_s, frame,
 fps, heel_marker, toe_marker), its C3D files next to it. Each trial's markers (heel or
@@ -34,7 +34,7 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # scripts/
 import _repo  # noqa: E402
 
 from deftnet_addon.core.bvh import read_bvh                             # noqa: E402
@@ -82,7 +82,7 @@ def read_truth(path):
 
 def read_c3d(path):
     """({label: (F, 3) metres, gaps interpolated}, fps) of a C3D file's point markers."""
-    import ezc3d    # evaluation-only dependency (scripts/evaluation-requirements.txt)
+    import ezc3d    # evaluation-only dependency (scripts/dev/evaluation-requirements.txt)
     c3d = ezc3d.c3d(path)
     labels = [s.strip() for s in c3d["parameters"]["POINT"]["LABELS"]["value"]]
     fps = float(c3d["parameters"]["POINT"]["RATE"]["value"][0])
@@ -254,7 +254,7 @@ def main(argv=None):
     args = parse(argv)
     if importlib.util.find_spec("ezc3d") is None:
         print("evaluate_contacts: needs the C3D reader ezc3d: pip install -r "
-              "scripts/evaluation-requirements.txt (in a venv of your own)", file=sys.stderr)
+              "scripts/dev/evaluation-requirements.txt (in a venv of your own)", file=sys.stderr)
         return 1
     try:
         strikes, people = read_truth(args.truth)

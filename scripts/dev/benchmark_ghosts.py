@@ -1,9 +1,9 @@
 """Speed of the previews: milliseconds per ghost update (cached and uncached) and seconds per
 comparison-grid cell.
 
-    python scripts/benchmark_ghosts.py [INPUT.bvh|.blend] [--frames 60] [--threads 1]
+    python scripts/dev/benchmark_ghosts.py [INPUT.bvh|.blend] [--frames 60] [--threads 1]
         [--model-dir DIR] [--no-grid]
-    blender --background --python scripts/benchmark_ghosts.py -- [same]
+    blender --background --python scripts/dev/benchmark_ghosts.py -- [same]
 
 A ghost update is what the ``frame_change_post`` handler does on every frame change: look up
 (or predict) both models' futures, sample the real future, assemble the stick figures and
@@ -17,8 +17,9 @@ import os
 import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # scripts/
 import _bpy_env  # noqa: E402
+import _package  # noqa: E402
 
 DEFAULT_INPUT = os.path.join(os.path.dirname(_bpy_env.ROOT), "shared", "data", "mocap",
                              "bandai_namco", "dataset-1_walk_normal_001.bvh")
@@ -39,20 +40,20 @@ def main(argv=None):
     parser.add_argument("--no-grid", action="store_true", help="skip the grid timing")
     args = parser.parse_args(_bpy_env.script_args() if argv is None else argv)
     bpy = _bpy_env.start_bpy()
-    pkg, where = _bpy_env.deftnet()
-    ghosts = _bpy_env.submodule(pkg, "blender.ghosts")
+    pkg, where = _package.deftnet()
+    ghosts = _package.submodule(pkg, "blender.ghosts")
     own = [] if hasattr(bpy.types.Scene, "deftnet") else \
-        [_bpy_env.submodule(pkg, "blender.properties"), ghosts]       # settings and handlers
+        [_package.submodule(pkg, "blender.properties"), ghosts]       # settings and handlers
     for module in own:
         module.register()
-    render = _bpy_env.submodule(pkg, "blender.render")
+    render = _package.submodule(pkg, "blender.render")
     print(f"benchmark_ghosts: using {where}; input {args.input}")
-    exchange = _bpy_env.submodule(pkg, "blender.exchange")
+    exchange = _package.submodule(pkg, "blender.exchange")
     exchange.open_input(args.input)
     obj = exchange.animated_armatures()[0]
     scene = bpy.context.scene
     if args.model_dir:
-        predict = _bpy_env.submodule(pkg, "core.predict")
+        predict = _package.submodule(pkg, "core.predict")
         ghosts.set_predictor(predict.Predictor(args.model_dir, threads=args.threads))
     ghosts._threads = lambda: args.threads
     predictor = ghosts.get_predictor(args.threads)

@@ -1,7 +1,7 @@
 """Benchmark the contact/retime path on a long action (a timing script, not a test).
 
-    python scripts/benchmark_retime.py [--seconds 60] [--fps 120] [--bones 60] [--naming metarig]
-    blender --background --python scripts/benchmark_retime.py -- [ARGS]
+    python scripts/dev/benchmark_retime.py [--seconds 60] [--fps 120] [--bones 60] [--naming metarig]
+    blender --background --python scripts/dev/benchmark_retime.py -- [ARGS]
 
 Builds in memory a walking armature (the sample-rig generator's procedural walk, with extra
 hand bones up to ``--bones``) keyed on every frame, then prints the seconds, on one core
@@ -30,12 +30,14 @@ if hasattr(os, "sched_setaffinity"):
 import argparse  # noqa: E402
 import time  # noqa: E402
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # scripts/
 import _bpy_env  # noqa: E402
+import _package  # noqa: E402
 
 bpy = _bpy_env.start_bpy()
 import numpy as np  # noqa: E402
 
+sys.path.insert(0, os.path.join(_bpy_env.ROOT, "sample_rigs"))
 import make_sample_rigs as rigs  # noqa: E402
 
 TARGET_S = 0.5
@@ -84,11 +86,11 @@ def main(argv=None):
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args(_bpy_env.script_args() if argv is None else argv)
 
-    pkg, where = _bpy_env.deftnet()
-    anim_io = _bpy_env.submodule(pkg, "blender.anim_io")
-    markers = _bpy_env.submodule(pkg, "blender.markers")
-    pipeline = _bpy_env.submodule(pkg, "blender.pipeline")
-    core_retime = _bpy_env.submodule(pkg, "core.retime")
+    pkg, where = _package.deftnet()
+    anim_io = _package.submodule(pkg, "blender.anim_io")
+    markers = _package.submodule(pkg, "blender.markers")
+    pipeline = _package.submodule(pkg, "blender.pipeline")
+    core_retime = _package.submodule(pkg, "core.retime")
 
     t0 = time.perf_counter()
     obj, action, strikes = build(args.seconds, args.fps, args.bones, args.naming)

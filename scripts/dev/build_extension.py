@@ -1,13 +1,14 @@
 """Build the installable extension zip(s) with Blender's own extension builder.
 
-Stages ``blender_manifest.toml`` + the ``deftnet_addon`` package + the onnxruntime wheels
+Stages ``blender_manifest.toml`` + the ``deftnet_addon`` package (less its training- and
+evaluation-only modules and result files, :data:`NOT_SHIPPED`) + the onnxruntime wheels
 (downloaded once into ``wheels/`` with pip, cp311 for Blender 4.2-5.0 and cp313 for 5.1+),
 validates the manifest and runs ``blender_ext.py build``.
 
-    python scripts/build_extension.py [--output-dir dist] [--platform linux-x64] [--all-platforms]
+    python scripts/dev/build_extension.py [--output-dir dist] [--platform linux-x64] [--all-platforms]
 
 Runs with any Python that has the ``bpy`` wheel installed (it only locates the builder
-inside it), or inside Blender: ``blender --background --python scripts/build_extension.py -- ARGS``.
+inside it), or inside Blender: ``blender --background --python scripts/dev/build_extension.py -- ARGS``.
 """
 import argparse
 import glob
@@ -19,7 +20,7 @@ import subprocess
 import sys
 import tempfile
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 ORT_VERSION = "1.32.0"
 PYTHONS = ("3.11", "3.13")
 PLATFORMS = {            # Blender platform -> pip platform tag of the onnxruntime wheel
@@ -29,6 +30,12 @@ PLATFORMS = {            # Blender platform -> pip platform tag of the onnxrunti
     "windows-arm64": "win_arm64",
     "macos-arm64": "macosx_14_0_arm64",
 }
+
+# Training/evaluation-only parts of deftnet_addon: the scripts and tests use them from the
+# repository; the zip leaves them out, and the build fails when a shipped module imports one.
+NOT_SHIPPED_MODULES = ("anchors", "contact_scoring", "h36m", "h36m_clips", "mocap")
+NOT_SHIPPED = tuple(f"core/{m}.py" for m in NOT_SHIPPED_MODULES) + (
+    "models/evaluation*.json", "models/evaluation*.png")
 
 
 def blender_scripts_dir():
@@ -73,10 +80,28 @@ def fetch_wheels(platforms, cache):
     return paths
 
 
+def _leave_out_unshipped(stage_dir):
+    """Delete :data:`NOT_SHIPPED` from the staged package; exit when a shipped module still
+    imports one of the left-out modules."""
+    for pattern in NOT_SHIPPED:
+        for path in glob.glob(os.path.join(stage_dir, pattern)):
+            os.remove(path)
+    names = "|".join(NOT_SHIPPED_MODULES)
+    uses = re.compile(rf"^\s*from\s+\.+(core\.)?({names})\b"
+                      rf"|^\s*from\s+\.+(core)?\s+import\s+[^#\n]*\b({names})\b", re.M)
+    for path in glob.glob(os.path.join(stage_dir, "**", "*.py"), recursive=True):
+        with open(path, encoding="utf-8") as f:
+            hit = uses.search(f.read())
+        if hit:
+            sys.exit(f"error: {os.path.relpath(path, stage_dir)} imports a module that is not "
+                     f"shipped: {hit.group(0).strip()}")
+
+
 def stage(stage_dir, wheels, platforms):
     """Copy the package, wheels and a manifest listing them into ``stage_dir``."""
     shutil.copytree(os.path.join(ROOT, "deftnet_addon"), stage_dir,
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    _leave_out_unshipped(stage_dir)
     os.makedirs(os.path.join(stage_dir, "wheels"))
     for w in wheels:
         shutil.copy2(w, os.path.join(stage_dir, "wheels"))

@@ -1,6 +1,6 @@
 """Latency and throughput of the shipped predictors (numpy + onnxruntime).
 
-  python scripts/benchmark_predict.py [--model-dir DIR] [--bvh FILE] [--repeats 200] [--json FILE]
+  python scripts/dev/benchmark_predict.py [--model-dir DIR] [--bvh FILE] [--repeats 200] [--json FILE]
 
 Prints, for each model and 1 and 2 intra-op threads: the median latency of one 10-frame
 prediction at batch 1 (graph only, and with input assembly), of a 25-frame rollout (three
@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # scripts/
 import _repo  # noqa: E402
 
 from deftnet_addon.core.bvh import read_bvh                  # noqa: E402

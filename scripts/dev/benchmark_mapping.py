@@ -1,6 +1,6 @@
 """Benchmark rig mapping from structure (a timing script, not a test; numpy only).
 
-    python scripts/benchmark_mapping.py [--bones 200] [--repeat 20]
+    python scripts/dev/benchmark_mapping.py [--bones 200] [--repeat 20]
 
 Prints, on one core (process pinned to one CPU, BLAS threads 1), the time to map a
 ``--bones``-bone Mixamo-style rig (the zoo's rig padded with finger-like extra bones) with
@@ -25,8 +25,9 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # scripts/
 import _repo  # noqa: E402,F401
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import rig_zoo  # noqa: E402
 
 from deftnet_addon.core import rig_mapping  # noqa: E402

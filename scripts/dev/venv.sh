@@ -22,7 +22,7 @@ venv_for() {
     python=$(find_python "${PY[$v]}") || return 1
     "$python" -m venv "$dir" >&2 || return 1
     "$dir/bin/python" -m pip install --quiet --disable-pip-version-check ${BPY[$v]} pytest \
-      -r scripts/evaluation-requirements.txt >&2 \
+      -r scripts/dev/evaluation-requirements.txt >&2 \
       || return 1
   fi
   echo "$dir/bin/python"

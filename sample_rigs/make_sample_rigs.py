@@ -1,7 +1,7 @@
 """Regenerate ``sample_rigs/``: small humanoid armatures with irregular walks and a dance step.
 
-    python scripts/make_sample_rigs.py [--output-dir sample_rigs]
-    blender --background --python scripts/make_sample_rigs.py -- [--output-dir sample_rigs]
+    python sample_rigs/make_sample_rigs.py [--output-dir sample_rigs]
+    blender --background --python sample_rigs/make_sample_rigs.py -- [--output-dir sample_rigs]
 
 Each file holds one armature (Z-up, metres, facing and walking towards -Y) with one action,
 built procedurally: a right/left gait phase per frame from a list of known heel-strike frames
@@ -37,16 +37,17 @@ import json
 import os
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scripts"))
 import _bpy_env  # noqa: E402
+import _package  # noqa: E402
 
 bpy = _bpy_env.start_bpy()
 import numpy as np  # noqa: E402
 
-PKG, _WHERE = _bpy_env.deftnet(prefer_installed=False)
-anim_io = _bpy_env.submodule(PKG, "blender.anim_io")
-quat = _bpy_env.submodule(PKG, "core.quaternions")
-motion_mod = _bpy_env.submodule(PKG, "core.motion")
+PKG, _WHERE = _package.deftnet(prefer_installed=False)
+anim_io = _package.submodule(PKG, "blender.anim_io")
+quat = _package.submodule(PKG, "core.quaternions")
+motion_mod = _package.submodule(PKG, "core.motion")
 
 # --------------------------------------------------------------------------------------
 # skeleton: generic joints -> (parent, head, tail, connected); right side is -X

@@ -1,9 +1,8 @@
-"""Pure-core behaviour of the installed extension: quaternions, retiming, contacts."""
+"""Pure-core behaviour: slerp, retiming, contacts (also runs without Blender)."""
 import numpy as np
 import pytest
-import mathutils
 
-from helpers import installed
+from helpers import installed, same_rotation
 
 quat = installed("core.quaternions")
 retime = installed("core.retime")
@@ -11,38 +10,12 @@ contacts = installed("core.contacts")
 motion_mod = installed("core.motion")
 
 
-def _same_rotation(a, b, atol=1e-6):
-    return np.all(np.minimum(np.abs(a - b).max(-1), np.abs(a + b).max(-1)) < atol)
-
-
-@pytest.mark.parametrize("order", ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"])
-def test_euler_matches_mathutils(order):
-    rng = np.random.default_rng(1)
-    angles = rng.uniform(-3.0, 3.0, (40, 3))
-    ours = quat.from_euler(angles, order)
-    theirs = np.array([mathutils.Euler(a, order).to_quaternion() for a in angles])
-    assert _same_rotation(ours, theirs, 1e-6)
-    assert _same_rotation(quat.from_euler(quat.to_euler(ours, order), order), ours, 1e-9)
-
-
-def test_matrix_axis_angle_expmap_round_trips():
-    rng = np.random.default_rng(2)
-    q = quat.normalize(rng.normal(size=(50, 4)))
-    m = quat.to_matrix(q)
-    ref = np.array([np.array(mathutils.Quaternion(x).to_matrix()) for x in q])
-    assert np.abs(m - ref).max() < 1e-6
-    assert _same_rotation(quat.from_matrix(m), q, 1e-9)
-    angle, axis = quat.to_axis_angle(q)
-    assert _same_rotation(quat.from_axis_angle(axis, angle), q, 1e-9)
-    assert _same_rotation(quat.from_expmap(quat.to_expmap(q)), q, 1e-9)
-
-
 def test_slerp_is_shortest_arc_and_unit():
     a = quat.from_axis_angle([0, 0, 1], 0.2)
     b = -quat.from_axis_angle([0, 0, 1], 1.0)            # same rotation, other hemisphere
     mid = quat.slerp(a, b, 0.5)
     assert abs(np.linalg.norm(mid) - 1.0) < 1e-12
-    assert _same_rotation(mid, quat.from_axis_angle([0, 0, 1], 0.6), 1e-9)
+    assert same_rotation(mid, quat.from_axis_angle([0, 0, 1], 0.6), 1e-9)
 
 
 def test_make_continuous_removes_sign_flips():
@@ -50,7 +23,7 @@ def test_make_continuous_removes_sign_flips():
     q[5::3] *= -1
     c = quat.make_continuous(q)
     assert np.all(np.sum(c[1:] * c[:-1], axis=-1) > 0)
-    assert _same_rotation(c, q)
+    assert same_rotation(c, q)
 
 
 def test_period_modes_and_bad_values():
@@ -103,7 +76,7 @@ def test_retime_contacts_land_on_period_and_keep_their_pose():
     assert list(res.contacts) == [1, 26, 51, 76, 101]
     assert res.motion.num_frames == 101
     k = (res.contacts - res.motion.frame_start).astype(int)
-    assert _same_rotation(res.motion.rotations[k], m.rotations[src - 1], 1e-9)
+    assert same_rotation(res.motion.rotations[k], m.rotations[src - 1], 1e-9)
     assert np.allclose(res.motion.locations[k], m.locations[src - 1])
     assert np.allclose(np.linalg.norm(res.motion.rotations, axis=-1), 1.0)
     assert np.all(np.sum(res.motion.rotations[1:] * res.motion.rotations[:-1], -1) > 0.9)
@@ -115,7 +88,7 @@ def test_retime_in_place_and_loop():
     res = retime.retime_motion(m, src, 25.0, in_place=True, loop=True, up=(0, 0, 1))
     k = (res.contacts - res.motion.frame_start).astype(int)
     assert np.allclose(res.motion.locations[k, 0, 1], res.motion.locations[k[0], 0, 1])
-    assert _same_rotation(res.motion.rotations[-1], res.motion.rotations[0], 1e-9)
+    assert same_rotation(res.motion.rotations[-1], res.motion.rotations[0], 1e-9)
     assert np.allclose(res.motion.locations[-1], res.motion.locations[0])
     progress = retime.retime_motion(m, src, 25.0, loop=True, up=(0, 0, 1))
     assert progress.motion.locations[-1, 0, 1] > progress.motion.locations[0, 0, 1] + 1.0
