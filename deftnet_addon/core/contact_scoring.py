@@ -4,9 +4,12 @@ Only the neighbourhood of a labelled strike is scored (a walkway trial labels th
 its plates, not the others): each strike owns the detections within ``window`` of it; the
 nearest one is its hit, any other one is an extra, none is a miss.
 """
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -16,7 +19,7 @@ class Matches:
     extras: np.ndarray
 
 
-def match_strikes(detected, truth, window) -> Matches:
+def match_strikes(detected: ArrayLike, truth: ArrayLike, window: ArrayLike) -> Matches:
     """Match detection times to labelled strike times (seconds) of one foot of one trial.
 
     window: half-width (s) of each strike's neighbourhood, scalar or one per strike; a
@@ -40,7 +43,7 @@ def match_strikes(detected, truth, window) -> Matches:
     return Matches(offsets, extras)
 
 
-def summarize(offsets, extras, tolerances) -> dict:
+def summarize(offsets: ArrayLike, extras: ArrayLike, tolerances: Iterable[float]) -> dict[str, Any]:
     """Figures of many matches: ``n``, ``hits`` (fraction within each tolerance, s),
     ``median``/``p10``/``p90`` of the hit offsets (s), ``misses`` and ``extras`` (counts)."""
     offsets = np.asarray(offsets, dtype=np.float64)

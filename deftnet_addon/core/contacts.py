@@ -20,6 +20,7 @@ clearly, the landing agrees with the stance start and the step keeps its neighbo
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import DeftNetError
 
@@ -211,7 +212,8 @@ def _confidence(contacts, stances, lift, travel, fps, leg_length):
     return cues * np.clip(1.0 - worst / np.log(2.0), 0.0, 1.0)
 
 
-def find_contacts(foot, toe=None, fps=30.0, up=(0.0, 0.0, 1.0), leg_length=None):
+def find_contacts(foot: ArrayLike, toe: ArrayLike | None = None, fps: float = 30.0,
+                  up: ArrayLike = (0.0, 0.0, 1.0), leg_length: float | None = None) -> Contacts:
     """Initial contacts of one foot with a confidence each (:class:`Contacts`).
 
     foot, toe: (F, 3) positions of the ankle/heel and the toe (toe optional);
@@ -257,7 +259,9 @@ def find_contacts(foot, toe=None, fps=30.0, up=(0.0, 0.0, 1.0), leg_length=None)
     return Contacts(frames, confidence)
 
 
-def detect_contacts(foot, toe=None, fps=30.0, up=(0.0, 0.0, 1.0), leg_length=None):
+def detect_contacts(foot: ArrayLike, toe: ArrayLike | None = None, fps: float = 30.0,
+                    up: ArrayLike = (0.0, 0.0, 1.0),
+                    leg_length: float | None = None) -> np.ndarray:
     """Sample indices of initial contacts (heel strikes) of one foot.
 
     foot, toe: (F, 3) positions of the ankle/heel and the toe (toe optional);
@@ -267,7 +271,7 @@ def detect_contacts(foot, toe=None, fps=30.0, up=(0.0, 0.0, 1.0), leg_length=Non
     return find_contacts(foot, toe, fps, up, leg_length).frames
 
 
-def validate_contacts(contacts, first_frame, last_frame):
+def validate_contacts(contacts: ArrayLike, first_frame: float, last_frame: float) -> np.ndarray:
     """Check that contacts are usable for retiming; return them as a float array."""
     c = np.asarray(contacts, dtype=np.float64)
     if len(c) < 2:

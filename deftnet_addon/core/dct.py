@@ -2,7 +2,7 @@
 import numpy as np
 
 
-def dct_matrix(length):
+def dct_matrix(length: int) -> np.ndarray:
     """(L, L) orthonormal DCT-II: C[k, i] = w_k cos(pi (i + 1/2) k / L); inverse = C.T."""
     k = np.arange(length)[:, None]
     i = np.arange(length)[None, :]
@@ -11,6 +11,6 @@ def dct_matrix(length):
     return c
 
 
-def idct_matrix(length):
+def idct_matrix(length: int) -> np.ndarray:
     """(L, L) inverse of :func:`dct_matrix` (its transpose)."""
     return dct_matrix(length).T

@@ -20,15 +20,16 @@ Model space, exactly:
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from .motion import joint_positions
+from .motion import Motion, joint_positions
 from .rig_mapping import map_motion
 from .skeleton import CANONICAL_JOINTS, MappingError
 
 _J = {name: i for i, name in enumerate(CANONICAL_JOINTS)}
 
 
-def canonical_positions(motion, mapping=None):
+def canonical_positions(motion: Motion, mapping: dict[str, str] | None = None) -> np.ndarray:
     """World (armature-space) positions (F, 19, 3) of the canonical joints of ``motion``.
 
     mapping: {joint: bone name}; by default found from the skeleton
@@ -44,7 +45,8 @@ def canonical_positions(motion, mapping=None):
     return joint_positions(motion)[:, idx]
 
 
-def resample(positions, src_fps, dst_fps, end_aligned=True, count=None):
+def resample(positions: ArrayLike, src_fps: float, dst_fps: float, end_aligned: bool = True,
+             count: int | None = None) -> np.ndarray:
     """Linear resampling of (F, ...) samples from ``src_fps`` to ``dst_fps``.
 
     ``end_aligned`` puts the last output sample on the last input sample (history use);
@@ -68,7 +70,7 @@ def resample(positions, src_fps, dst_fps, end_aligned=True, count=None):
     return positions[lo] * (1.0 - w) + positions[hi] * w
 
 
-def world_to_yup_mm(points, up_axis=1, unit_to_mm=10.0):
+def world_to_yup_mm(points: ArrayLike, up_axis: int = 1, unit_to_mm: float = 10.0) -> np.ndarray:
     """World points (..., 3) -> Y-up millimetres."""
     p = np.asarray(points, dtype=np.float64) * unit_to_mm
     if up_axis == 1:
@@ -78,7 +80,7 @@ def world_to_yup_mm(points, up_axis=1, unit_to_mm=10.0):
     raise ValueError("up_axis must be 1 (Y up) or 2 (Z up)")
 
 
-def yup_mm_to_world(points, up_axis=1, unit_to_mm=10.0):
+def yup_mm_to_world(points: ArrayLike, up_axis: int = 1, unit_to_mm: float = 10.0) -> np.ndarray:
     """Inverse of :func:`world_to_yup_mm`."""
     p = np.asarray(points, dtype=np.float64) / unit_to_mm
     if up_axis == 1:
@@ -88,7 +90,7 @@ def yup_mm_to_world(points, up_axis=1, unit_to_mm=10.0):
     raise ValueError("up_axis must be 1 (Y up) or 2 (Z up)")
 
 
-def heading_rotation(pose):
+def heading_rotation(pose: np.ndarray) -> np.ndarray:
     """Rotations (..., 3, 3) about +Y turning the heading of Y-up poses (..., J, 3) to +Z."""
     across = (pose[..., _J["hip_l"], :] - pose[..., _J["hip_r"], :]
               + pose[..., _J["shoulder_l"], :] - pose[..., _J["shoulder_r"], :])
@@ -115,48 +117,50 @@ class ModelFrame:
     up_axis: int = 1
     unit_to_mm: float = 10.0
 
-    def yup_to_model(self, points):
+    def yup_to_model(self, points: ArrayLike) -> np.ndarray:
         """Y-up mm points (..., F, J, 3) -> model-space mm."""
         p = np.asarray(points, dtype=np.float64) - self.origin[..., None, None, :]
         return np.einsum("...ij,...fkj->...fki", self.rotation, p)
 
-    def to_model(self, world):
+    def to_model(self, world: ArrayLike) -> np.ndarray:
         """World positions (..., F, J, 3) -> model-space mm (..., F, J, 3)."""
         return self.yup_to_model(world_to_yup_mm(world, self.up_axis, self.unit_to_mm))
 
-    def to_world(self, model):
+    def to_world(self, model: ArrayLike) -> np.ndarray:
         """Model-space mm (..., F, J, 3) -> world positions in the world's axes and units."""
         p = np.einsum("...ji,...fkj->...fki", self.rotation, np.asarray(model, np.float64))
         return yup_mm_to_world(p + self.origin[..., None, None, :], self.up_axis,
                                self.unit_to_mm)
 
 
-def model_frame_from_yup(ref_pose, up_axis=1, unit_to_mm=10.0):
+def model_frame_from_yup(ref_pose: ArrayLike, up_axis: int = 1,
+                         unit_to_mm: float = 10.0) -> ModelFrame:
     """ModelFrame whose origin/heading come from Y-up mm reference poses (..., J, 3)."""
     ref_pose = np.asarray(ref_pose, dtype=np.float64)
     return ModelFrame(ref_pose[..., _J["hips"], :].copy(), heading_rotation(ref_pose),
                       up_axis, unit_to_mm)
 
 
-def identity_frame(batch, up_axis=1, unit_to_mm=10.0):
+def identity_frame(batch: int, up_axis: int = 1, unit_to_mm: float = 10.0) -> ModelFrame:
     """ModelFrame that keeps Y-up mm positions as they are (H3.6M: root already zeroed)."""
     return ModelFrame(np.zeros((batch, 3)), np.tile(np.eye(3), (batch, 1, 1)), up_axis,
                       unit_to_mm)
 
 
-def model_frame(world_ref_pose, up_axis=1, unit_to_mm=10.0):
+def model_frame(world_ref_pose: ArrayLike, up_axis: int = 1,
+                unit_to_mm: float = 10.0) -> ModelFrame:
     """ModelFrame of world reference poses (..., J, 3) (usually the last observed pose)."""
     return model_frame_from_yup(world_to_yup_mm(world_ref_pose, up_axis, unit_to_mm),
                                 up_axis, unit_to_mm)
 
 
-def flatten(model_positions):
+def flatten(model_positions: ArrayLike) -> np.ndarray:
     """(..., F, J, 3) -> float32 features (..., F, 3J)."""
     a = np.asarray(model_positions)
     return a.reshape(a.shape[:-2] + (-1,)).astype(np.float32)
 
 
-def unflatten(features, joints=len(CANONICAL_JOINTS)):
+def unflatten(features: ArrayLike, joints: int = len(CANONICAL_JOINTS)) -> np.ndarray:
     """(..., F, 3J) -> (..., F, J, 3)."""
     a = np.asarray(features)
     return a.reshape(a.shape[:-1] + (joints, 3))

@@ -6,6 +6,7 @@ coincide with a partner through a zero-length bone (:data:`DUPLICATES`, joint ->
 :func:`rebuild32` places 22 predicted joints into the 32-joint skeleton the metric uses.
 """
 import numpy as np
+from numpy.typing import ArrayLike
 
 SKELETON = "h36m22"
 USED = (2, 3, 4, 5, 7, 8, 9, 10, 12, 13, 14, 15, 17, 18, 19, 21, 22, 25, 26, 27, 29, 30)
@@ -17,12 +18,12 @@ FIXED = (0, 1, 6, 11)
 DUPLICATES = {16: 13, 20: 19, 23: 22, 24: 13, 28: 27, 31: 30}
 
 
-def joints22(positions32):
+def joints22(positions32: ArrayLike) -> np.ndarray:
     """(..., 32, 3) -> (..., 22, 3): the model's joints."""
     return np.asarray(positions32)[..., list(USED), :]
 
 
-def rebuild32(pred22, gt32):
+def rebuild32(pred22: ArrayLike, gt32: ArrayLike) -> np.ndarray:
     """(..., 32, 3): ``gt32`` with the 22 predicted joints written and duplicates copied."""
     out = np.array(gt32, dtype=np.float64)
     out[..., list(USED), :] = pred22
@@ -31,7 +32,7 @@ def rebuild32(pred22, gt32):
     return out
 
 
-def weights32():
+def weights32() -> np.ndarray:
     """(22,) weight of each model joint in the 32-joint mean: (1 + its duplicates) / 32.
 
     Fixed joints come from ground truth and add no error, so the 32-joint metric of a

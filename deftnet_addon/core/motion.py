@@ -5,9 +5,11 @@ every bone (quaternion rotation, location, scale, in each bone's rest space, as 
 stores them) plus the rest pose, so world-space joint positions for all frames come
 from one vectorised pass over the bone hierarchy.
 """
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import quaternions as quat
 from .errors import DeftNetError
@@ -30,7 +32,8 @@ def check_sampling(fps: float, num_frames: int, what: str = "the clip") -> None:
         raise MotionError(f"{what} has {num_frames} frames; at most {MAX_FRAMES} are supported")
 
 
-def check_finite(channels: dict, bone_names, frames, what: str = "the action") -> None:
+def check_finite(channels: dict[str, np.ndarray], bone_names: Sequence[str], frames: ArrayLike,
+                 what: str = "the action") -> None:
     """Raise MotionError naming the first bone, its channel and frames whose values are NaN
     or infinite; ``channels`` maps a channel name to an (F, B, C) array. Magnitudes of
     1e30 and more count as infinite: Blender stores an infinite key as the largest float."""
@@ -74,23 +77,24 @@ class Motion:
                 raise ValueError("bones must be listed parents first")
 
     @property
-    def num_frames(self):
+    def num_frames(self) -> int:
         """Number of sampled frames."""
         return self.rotations.shape[0]
 
     @property
-    def frames(self):
+    def frames(self) -> np.ndarray:
         """Frame numbers of the samples."""
         return self.frame_start + np.arange(self.num_frames, dtype=np.float64)
 
-    def bone_index(self, name):
+    def bone_index(self, name: str) -> int:
         """Index of bone ``name``; raises KeyError with the name when absent."""
         try:
             return self.bone_names.index(name)
         except ValueError:
             raise KeyError(f"bone {name!r} not in motion") from None
 
-    def with_channels(self, rotations, locations, scales, frame_start=None):
+    def with_channels(self, rotations: np.ndarray, locations: np.ndarray, scales: np.ndarray,
+                      frame_start: float | None = None) -> "Motion":
         """A copy sharing the skeleton with new channel arrays."""
         return replace(self, rotations=rotations, locations=locations, scales=scales,
                        frame_start=self.frame_start if frame_start is None else frame_start)
@@ -121,7 +125,8 @@ def _pose_transforms(motion, frames=None):
     return rot, head
 
 
-def joint_positions(motion, frames=None, tails=False):
+def joint_positions(motion: Motion, frames: Sequence[int] | np.ndarray | None = None,
+                    tails: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Armature-space bone head positions (F, B, 3); with ``tails`` also tails (F, B, 3)."""
     rot, head = _pose_transforms(motion, frames)
     heads = np.ascontiguousarray(np.swapaxes(head, 0, 1))
@@ -131,7 +136,7 @@ def joint_positions(motion, frames=None, tails=False):
     return heads, heads + y_axis * motion.lengths[None, :, None]
 
 
-def subset(motion, names):
+def subset(motion: Motion, names: Iterable[str]) -> Motion:
     """The Motion of bones ``names`` and their ancestors only (parents first, as before), so
     FK of a few bones does not pay for the whole rig."""
     keep = set()
@@ -151,7 +156,7 @@ def subset(motion, names):
         connected=motion.connected[idx])
 
 
-def transform_points(matrix, points):
+def transform_points(matrix: ArrayLike, points: np.ndarray) -> np.ndarray:
     """Apply a 4x4 matrix to points (..., 3)."""
     matrix = np.asarray(matrix, dtype=np.float64)
     return points @ matrix[:3, :3].T + matrix[:3, 3]

@@ -1,12 +1,14 @@
 """Gait period from contacts, or estimated from the motion when there are none."""
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .skeleton import CANONICAL_JOINTS
 
 _J = {name: i for i, name in enumerate(CANONICAL_JOINTS)}
 
 
-def period_from_contacts(contacts, fps, dst_fps=None):
+def period_from_contacts(contacts: ArrayLike, fps: float,
+                         dst_fps: float | None = None) -> float | None:
     """Median contact-to-contact interval in frames at ``dst_fps`` (default ``fps``).
 
     ``contacts``: sorted sample indices (or frame numbers) at ``fps``. Returns None when
@@ -18,7 +20,8 @@ def period_from_contacts(contacts, fps, dst_fps=None):
     return float(np.median(np.diff(c))) * (dst_fps or fps) / fps
 
 
-def estimate_period(positions, fps, min_s=0.6, max_s=2.0):
+def estimate_period(positions: ArrayLike, fps: float, min_s: float = 0.6,
+                    max_s: float = 2.0) -> tuple[float | None, float]:
     """Estimate the gait cycle of Y-up positions (F, 19, 3) sampled at ``fps``.
 
     Autocorrelation of the hips-relative ankle, knee and wrist trajectories (mean removed);

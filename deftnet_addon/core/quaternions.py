@@ -4,13 +4,14 @@ Rotation conventions follow Blender: an Euler order ``'XYZ'`` applies X first, t
 then Z (matrix ``Rz @ Ry @ Rx``); axis-angle is stored as ``(angle, x, y, z)``.
 """
 import numpy as np
+from numpy.typing import ArrayLike
 
 EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 _EPS = 1e-12
 
 
-def normalize(q):
+def normalize(q: ArrayLike) -> np.ndarray:
     """Return ``q`` scaled to unit length (zero quaternions become identity)."""
     q = np.asarray(q, dtype=np.float64)
     n = np.sqrt(np.einsum("...i,...i->...", q, q))[..., None]
@@ -21,7 +22,7 @@ def normalize(q):
     return out
 
 
-def multiply(a, b):
+def multiply(a: ArrayLike, b: ArrayLike) -> np.ndarray:
     """Hamilton product ``a * b`` (apply ``b`` first, then ``a``)."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
@@ -35,14 +36,14 @@ def multiply(a, b):
     ), axis=-1)
 
 
-def conjugate(q):
+def conjugate(q: ArrayLike) -> np.ndarray:
     """Inverse of a unit quaternion."""
     q = np.array(q, dtype=np.float64)
     q[..., 1:] *= -1.0
     return q
 
 
-def from_axis_angle(axis, angle):
+def from_axis_angle(axis: ArrayLike, angle: ArrayLike) -> np.ndarray:
     """Quaternion for a rotation of ``angle`` radians about ``axis`` (normalised here)."""
     axis = np.asarray(axis, dtype=np.float64)
     angle = np.asarray(angle, dtype=np.float64)
@@ -52,7 +53,7 @@ def from_axis_angle(axis, angle):
     return normalize(np.concatenate((np.cos(half), np.sin(half) * unit), axis=-1))
 
 
-def to_axis_angle(q):
+def to_axis_angle(q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(angle, axis)`` with angle in [0, pi]; identity gives axis (0, 1, 0) like Blender."""
     q = normalize(q)
     q = np.where(q[..., :1] < 0.0, -q, q)
@@ -63,13 +64,13 @@ def to_axis_angle(q):
     return angle, axis
 
 
-def from_expmap(r):
+def from_expmap(r: ArrayLike) -> np.ndarray:
     """Quaternion from an exponential map (rotation vector, radians)."""
     r = np.asarray(r, dtype=np.float64)
     return from_axis_angle(r, np.linalg.norm(r, axis=-1))
 
 
-def to_expmap(q):
+def to_expmap(q: ArrayLike) -> np.ndarray:
     """Rotation vector with angle in [0, pi] for unit quaternions ``q``."""
     angle, axis = to_axis_angle(q)
     return axis * angle[..., None]
@@ -82,7 +83,7 @@ def _axis_quat(axis_index, angle):
     return q
 
 
-def from_euler(angles, order="XYZ"):
+def from_euler(angles: ArrayLike, order: str = "XYZ") -> np.ndarray:
     """Quaternion from Euler angles (..., 3) given as (x, y, z) in Blender's ``order``."""
     angles = np.asarray(angles, dtype=np.float64)
     if order not in EULER_ORDERS:
@@ -95,7 +96,7 @@ def from_euler(angles, order="XYZ"):
     return q
 
 
-def to_matrix(q):
+def to_matrix(q: ArrayLike) -> np.ndarray:
     """3x3 rotation matrices (..., 3, 3) for unit quaternions."""
     q = normalize(q)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
@@ -114,7 +115,7 @@ def to_matrix(q):
     return m
 
 
-def from_matrix(m):
+def from_matrix(m: ArrayLike) -> np.ndarray:
     """Unit quaternions (w >= 0) from rotation matrices (..., 3, 3)."""
     m = np.asarray(m, dtype=np.float64)
     shape = m.shape[:-2]
@@ -133,7 +134,7 @@ def from_matrix(m):
     return q.reshape(shape + (4,))
 
 
-def to_euler(q, order="XYZ"):
+def to_euler(q: ArrayLike, order: str = "XYZ") -> np.ndarray:
     """Euler angles (x, y, z) in Blender's ``order`` for unit quaternions."""
     if order not in EULER_ORDERS:
         raise ValueError(f"unknown Euler order {order!r}")
@@ -151,7 +152,7 @@ def to_euler(q, order="XYZ"):
     return out
 
 
-def make_continuous(q, axis=0):
+def make_continuous(q: ArrayLike, axis: int = 0) -> np.ndarray:
     """Flip signs along ``axis`` so consecutive quaternions lie in the same hemisphere."""
     q = np.array(q, dtype=np.float64)
     q = np.moveaxis(q, axis, 0)
@@ -164,7 +165,7 @@ def make_continuous(q, axis=0):
     return np.moveaxis(q, 0, axis)
 
 
-def slerp(a, b, t):
+def slerp(a: ArrayLike, b: ArrayLike, t: ArrayLike) -> np.ndarray:
     """Spherical interpolation from ``a`` to ``b`` at ``t`` (broadcast), shortest arc."""
     a = normalize(a)
     b = normalize(b)

@@ -9,11 +9,15 @@ lerped, so the pose at every contact equals the source pose at that contact.
 """
 from dataclasses import dataclass
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import quaternions as quat
 from .contacts import ContactError, validate_contacts
 from .errors import DeftNetError
+from .motion import Motion
 
 PERIOD_MODES = ("MEDIAN", "FRAMES", "BPM")
 MAX_STRETCH = 10.0        # a period may be at most this many times the longest source cycle
@@ -38,7 +42,9 @@ class RetimeResult:
     cycle_lengths: np.ndarray
 
 
-def resolve_period(contacts, mode="MEDIAN", frames=None, bpm=None, beats_per_cycle=2.0, fps=None):
+def resolve_period(contacts: Sequence[float] | np.ndarray, mode: str = "MEDIAN",
+                   frames: float | None = None, bpm: float | None = None,
+                   beats_per_cycle: float = 2.0, fps: float | None = None) -> float:
     """Period in frames for ``mode``: the median source cycle, a frame count, or a tempo."""
     if mode == "MEDIAN":
         if len(contacts) < 2:
@@ -67,13 +73,13 @@ def resolve_period(contacts, mode="MEDIAN", frames=None, bpm=None, beats_per_cyc
     return period
 
 
-def cycle_boundaries(num_cycles, period, start=0.0):
+def cycle_boundaries(num_cycles: int, period: float, start: float = 0.0) -> np.ndarray:
     """Integer output frames of the contacts: ``start + round(k*period)`` for k = 0..num_cycles."""
     k = np.arange(num_cycles + 1, dtype=np.float64)
     return np.floor(start + k * period + 0.5)
 
 
-def sample_motion(motion, times):
+def sample_motion(motion: Motion, times: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Motion channels at fractional source frames ``times`` (slerp rotations, lerp the rest)."""
     t = np.clip(np.asarray(times, dtype=np.float64) - motion.frame_start, 0, motion.num_frames - 1)
     lo = np.floor(t).astype(np.int64)
@@ -121,8 +127,9 @@ def _close_loop(rotations, locations, scales, root, rest_rot, up, keep_root_prog
     return rotations, locations, scales
 
 
-def retime_motion(motion, contacts, period, start=None, in_place=False, loop=False,
-                  root=0, up=(0.0, 0.0, 1.0)):
+def retime_motion(motion: Motion, contacts: ArrayLike, period: float, start: float | None = None,
+                  in_place: bool = False, loop: bool = False, root: int = 0,
+                  up: ArrayLike = (0.0, 0.0, 1.0)) -> RetimeResult:
     """Resample ``motion`` so every contact-to-contact cycle lasts ``period`` frames.
 
     contacts: source frames, strictly increasing, inside the motion; start: output frame of

@@ -8,8 +8,9 @@ poses; DeFT-Net's dual window (method.md C.4) stacks each of those poses with th
 so it needs ``H >= N + shift``. The stacking happens here, outside the ONNX graph.
 """
 import numpy as np
+from numpy.typing import ArrayLike
 
-from .features import flatten, identity_frame, model_frame_from_yup
+from .features import ModelFrame, flatten, identity_frame, model_frame_from_yup
 from .errors import DeftNetError
 
 
@@ -17,12 +18,14 @@ class HistoryError(DeftNetError, ValueError):
     """A history too short for the model (the message says how many frames it needs)."""
 
 
-def required_history(n_input, shift=None):
+def required_history(n_input: int, shift: int | None = None) -> int:
     """Frames of 25 fps history a model needs (``shift`` None for HistRep)."""
     return int(n_input) + (0 if shift is None else int(shift))
 
 
-def model_inputs(history, n_input, shifts=None, up_axis=1, unit_to_mm=10.0, reframe=True):
+def model_inputs(history: ArrayLike, n_input: int, shifts: ArrayLike | None = None,
+                 up_axis: int = 1, unit_to_mm: float = 10.0,
+                 reframe: bool = True) -> tuple[np.ndarray, ModelFrame]:
     """Features (B, N, 3J or 6J) float32 and the windows' :class:`~.features.ModelFrame`.
 
     history: (B, H, J, 3) Y-up mm; shifts: None (HistRep) or int / (B,) ints (DeFT).
