@@ -14,6 +14,7 @@ Rotation channels listed ``Zrotation Yrotation Xrotation`` give ``R = Rz @ Ry @ 
 Blender Euler order ``'XYZ'``: the letter order is reversed. End Sites are dropped.
 """
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import quaternions as quat
 from .motion import Motion, check_finite, check_sampling
@@ -77,7 +78,7 @@ def _head_and_frames(fh, frames):
     return "".join(lines)
 
 
-def read_bvh(path, max_frames=None):
+def read_bvh(path: str, max_frames: int | None = None) -> Motion:
     """Read a BVH file into a Motion (fps from ``Frame Time``, file units and axes);
     ``max_frames``: only the first frames (e.g. 1 to look at the skeleton in a pose)."""
     with open(path, "r", encoding="utf-8", errors="replace") as fh:
@@ -171,7 +172,8 @@ def _to_motion(names, parents, offsets, channels, data, fps):
                   locations=loc, scales=np.ones((f, b, 3)))
 
 
-def transform_bvh(text: str, linear, translation=(0.0, 0.0, 0.0)) -> str:
+def transform_bvh(text: str, linear: ArrayLike,
+                  translation: ArrayLike = (0.0, 0.0, 0.0)) -> str:
     """The BVH ``text`` expressed in another space, channel layout and names kept.
 
     linear: 3x3 rotation times a uniform scale; every OFFSET and position channel is

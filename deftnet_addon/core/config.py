@@ -1,6 +1,7 @@
 """Reading the predictors' constants (``models/models.json``): nothing is hard-coded twice."""
 import json
 import os
+from typing import Any
 
 from .errors import DeftNetError
 
@@ -13,7 +14,7 @@ class ModelConfigError(DeftNetError, ValueError):
     """A missing or unreadable model configuration."""
 
 
-def load_config(model_dir=None):
+def load_config(model_dir: str | None = None) -> dict[str, Any]:
     """The parsed ``models.json`` of ``model_dir`` (default: the shipped models)."""
     path = os.path.join(model_dir or MODELS_DIR, CONFIG_NAME)
     try:
@@ -27,12 +28,12 @@ def load_config(model_dir=None):
     return cfg
 
 
-def history_shift(model_cfg, period):
+def history_shift(model_cfg: dict[str, Any], period: float) -> int:
     """Frames between a pose and its dual-window partner: round(cycles * period) + offset."""
     return int(round(model_cfg.get("period_cycles", 1) * float(period))) + int(model_cfg.get("offset", 0))
 
 
-def skeleton_of(cfg):
+def skeleton_of(cfg: dict[str, Any]) -> str:
     """The skeleton a configuration's models are for: ``"canonical19"`` (the add-on's joints,
     the default) or ``"h36m22"`` (the paper's Human3.6M joints, :mod:`.h36m_layout`)."""
     return cfg.get("skeleton", CANONICAL_SKELETON)

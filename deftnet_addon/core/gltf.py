@@ -6,6 +6,7 @@ were written is the file's frame rate: importing at that rate puts every key on 
 """
 import json
 import struct
+from typing import Any
 
 from .errors import DeftNetError
 
@@ -17,7 +18,7 @@ class GLTFError(DeftNetError, ValueError):
     """A file that is not readable as glTF."""
 
 
-def read_json(path: str) -> dict:
+def read_json(path: str) -> dict[str, Any]:
     """The JSON document of a .gltf or .glb file."""
     with open(path, "rb") as fh:
         data = fh.read()
@@ -32,7 +33,7 @@ def read_json(path: str) -> dict:
         raise GLTFError(f"{path}: not a glTF file ({exc})") from None
 
 
-def key_rate(document: dict):
+def key_rate(document: dict[str, Any]) -> float | None:
     """Frames per second of the densest uniformly sampled animation channel (rounded to a
     whole rate when within 1 %), or None when the file has no sampled animation."""
     accessors = document.get("accessors", [])

@@ -28,7 +28,7 @@ def temporary_path(final: str) -> str:
     return os.path.join(folder, f".{stem}{TEMP_TAG}{os.getpid()}{ext}")
 
 
-def remove_stale(final: str) -> list:
+def remove_stale(final: str) -> list[str]:
     """Delete temporaries of ``final`` left by killed runs (ours and Blender's ``@`` files)."""
     folder, name = os.path.split(os.path.abspath(final))
     stem, ext = os.path.splitext(name)
@@ -85,7 +85,7 @@ def write_text(path: str, text: str) -> None:
     commit(temporary, path)
 
 
-def check_png(path: str, size: tuple = None) -> tuple:
+def check_png(path: str, size: tuple[int, int] | None = None) -> tuple[int, int]:
     """``(width, height)`` of a complete, uncorrupted PNG at ``path``, else OutputError.
 
     Every chunk's CRC is checked, the image data must inflate to exactly its rows, and the

@@ -26,11 +26,13 @@ Input: bone names, parent indices and head/tail positions of one pose in armatur
    by structure alone 0.8; when exactly one other candidate of the same chain carries the
    joint's name, it wins (0.6). Joints filled without structural support are *guessed*.
 """
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from .motion import joint_positions
+from .motion import Motion, joint_positions
 from .rig_names import name_info
 from .skeleton import CANONICAL_JOINTS, MappingError
 
@@ -295,7 +297,8 @@ def _facing(tree, legs_found, up):
     return (forward if along >= 0.0 else -forward), strength
 
 
-def map_rig(names, parents, heads, tails=None, deform=None) -> RigMapping:
+def map_rig(names: Sequence[str], parents: ArrayLike, heads: ArrayLike,
+            tails: ArrayLike | None = None, deform: ArrayLike | None = None) -> RigMapping:
     """Map the canonical joints onto a rig (see the module docstring).
 
     names (B), parents (B,) with -1 for roots, heads/tails (B, 3) of one pose in armature
@@ -436,7 +439,9 @@ def _result(tree, out, up, forward, left):
 _RANK = {"high": 2, "medium": 1, "low": 0}
 
 
-def map_poses(names, parents, poses, deform=None) -> RigMapping:
+def map_poses(names: Sequence[str], parents: ArrayLike,
+              poses: Iterable[tuple[ArrayLike, ArrayLike]],
+              deform: ArrayLike | None = None) -> RigMapping:
     """The best :func:`map_rig` over several ``(heads, tails)`` poses of one rig (e.g. the rest
     pose and a frame of motion, for BVH skeletons whose OFFSETs are not a standing pose)."""
     best, error = None, None
@@ -453,7 +458,7 @@ def map_poses(names, parents, poses, deform=None) -> RigMapping:
     return best
 
 
-def map_motion(motion) -> RigMapping:
+def map_motion(motion: Motion) -> RigMapping:
     """Mapping of a :class:`~.motion.Motion`'s skeleton from its rest pose and three of its
     frames (first, middle, last): the most confident of them."""
     rest_heads = motion.rest[:, :3, 3]

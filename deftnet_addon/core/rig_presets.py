@@ -7,6 +7,8 @@ matched to a rig exactly, else ignoring case and namespace prefixes (``mixamorig
 """
 import json
 import os
+from collections.abc import Iterable
+from typing import Any
 
 from .output_files import write_text
 from .skeleton import CANONICAL_JOINTS, MappingError, normalise_name
@@ -26,20 +28,20 @@ def _check_joints(joints, where):
         raise MappingError(f"{where}: no bone for {', '.join(missing)}")
 
 
-def preset_dict(mapping: dict, name: str = "") -> dict:
+def preset_dict(mapping: dict[str, str], name: str = "") -> dict[str, Any]:
     """The JSON object of a preset holding ``mapping`` ({joint: bone})."""
     _check_joints(mapping, "mapping")
     return {"format": FORMAT, "version": 1, "name": name,
             "joints": {j: mapping[j] for j in CANONICAL_JOINTS}}
 
 
-def save_preset(path: str, mapping: dict, name: str = "") -> None:
+def save_preset(path: str, mapping: dict[str, str], name: str = "") -> None:
     """Write ``mapping`` as a preset file, atomically (MappingError when a joint has no bone,
     OutputError when the file cannot be written)."""
     write_text(path, json.dumps(preset_dict(mapping, name), indent=2) + "\n")
 
 
-def load_preset(path: str) -> tuple:
+def load_preset(path: str) -> tuple[str, dict[str, str]]:
     """``(name, {joint: bone})`` of a preset file; MappingError for a missing or bad file."""
     try:
         with open(path, "r", encoding="utf-8") as fh:
@@ -56,7 +58,7 @@ def load_preset(path: str) -> tuple:
     return name or os.path.splitext(os.path.basename(path))[0], dict(joints)
 
 
-def fit_preset(mapping: dict, bone_names) -> dict:
+def fit_preset(mapping: dict[str, str], bone_names: Iterable[str]) -> dict[str, str]:
     """``mapping`` with each bone resolved to a bone of the rig (exact, else ignoring case and
     namespace); MappingError naming the joints whose bone the rig lacks."""
     names = list(bone_names)
@@ -76,7 +78,7 @@ def fit_preset(mapping: dict, bone_names) -> dict:
     return out
 
 
-def shipped_presets() -> dict:
+def shipped_presets() -> dict[str, str]:
     """{preset id: file path} of the presets shipped with the add-on, sorted by id."""
     files = sorted(f for f in os.listdir(SHIPPED_DIR) if f.endswith(".json"))
     return {os.path.splitext(f)[0]: os.path.join(SHIPPED_DIR, f) for f in files}

@@ -7,6 +7,7 @@ user override on top. It serves skeletons with fixed names (Human3.6M) and check
 other rig is mapped from its structure by :mod:`.rig_mapping`.
 """
 import re
+from collections.abc import Sequence
 
 from .errors import DeftNetError
 
@@ -99,7 +100,7 @@ class MappingError(DeftNetError, ValueError):
     """A rig whose bones cannot be mapped to the canonical joints."""
 
 
-def normalise_name(name):
+def normalise_name(name: str) -> str:
     """Bone name without namespace prefixes (``mixamorig:``, ``Armature|``), lower case."""
     return re.split(r"[:|]", name)[-1].lower()
 
@@ -115,7 +116,8 @@ def _match(profile, lookup):
     return found
 
 
-def map_bones(bone_names, override=None, joints=CANONICAL_JOINTS):
+def map_bones(bone_names: Sequence[str], override: dict[str, str] | None = None,
+              joints: Sequence[str] = CANONICAL_JOINTS) -> tuple[str, dict[str, str]]:
     """Map canonical ``joints`` to bone names of a rig.
 
     Returns ``(profile_name, {joint: bone_name})`` for the best profile, with ``override``
