@@ -8,7 +8,7 @@ import csv
 import math
 
 
-def read_anchors(path):
+def read_anchors(path: str) -> dict[str, tuple[int, list[int]]]:
     """{file key: (period, [frames])}, period floored to an int as the authors' loader does."""
     out = {}
     with open(path, "r", encoding="utf-8", newline="") as fh:
@@ -24,6 +24,6 @@ def read_anchors(path):
     return out
 
 
-def anchor_key(subject, action, subact):
+def anchor_key(subject: str | int, action: str, subact: int) -> str:
     """The CSV key of a file: ``{action}{subact}_s{n}.txt`` (e.g. walking1_s5.txt)."""
     return f"{action}{subact}_s{str(subject).lstrip('Ss')}.txt"

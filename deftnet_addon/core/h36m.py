@@ -10,8 +10,11 @@ retimer and canonical-joint code apply.
 import json
 import os
 import re
+from collections.abc import Collection, Iterable
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import quaternions as quat
 from .motion import Motion
@@ -24,14 +27,14 @@ _SPLIT_ALL = {"train": ["S1", "S6", "S7", "S8", "S9"], "validation": ["S11"], "t
 _SPLIT_DEFT = {"train": ["S11", "S6", "S7", "S8", "S9"], "validation": ["S1"], "test": ["S5"]}
 
 
-def split_for(actions):
+def split_for(actions: Iterable[str]) -> dict[str, list[str]]:
     """Subjects of each part: the DeFT-Net fork's split for its two walking actions
     (method.md C.3), the original HistRep split otherwise (A.6)."""
     chosen = _SPLIT_DEFT if sorted(actions) == sorted(DEFT_ACTIONS) else _SPLIT_ALL
     return {part: list(subjects) for part, subjects in chosen.items()}
 
 
-def find_skeleton(data_dir, explicit=None, fallback=None):
+def find_skeleton(data_dir: str, explicit: str | None = None, fallback: str | None = None) -> str:
     """Path of ``h36m_skeleton.json``: ``explicit``, else beside or inside ``data_dir``,
     else ``fallback``; raises FileNotFoundError naming the places looked at."""
     tried = [explicit] if explicit else [
@@ -43,7 +46,7 @@ def find_skeleton(data_dir, explicit=None, fallback=None):
     raise FileNotFoundError("h36m_skeleton.json not found (tried " + ", ".join(tried) + ")")
 
 
-def load_skeleton(path):
+def load_skeleton(path: str) -> dict[str, Any]:
     """Parsed skeleton JSON with numpy offsets (32, 3) and parents (32,)."""
     with open(path, "r", encoding="utf-8") as fh:
         sk = json.load(fh)
@@ -52,7 +55,7 @@ def load_skeleton(path):
     return sk
 
 
-def read_expmap(path):
+def read_expmap(path: str) -> np.ndarray:
     """(F, 99) float64 rows of one file; raises ValueError on a malformed file."""
     rows = np.loadtxt(path, delimiter=",", dtype=np.float64, ndmin=2)
     if rows.shape[1] != 99:
@@ -60,7 +63,8 @@ def read_expmap(path):
     return rows
 
 
-def list_files(root, subjects=None, actions=ACTIONS):
+def list_files(root: str, subjects: Collection[str] | None = None,
+               actions: Collection[str] = ACTIONS) -> dict[tuple[str, str, int], str]:
     """{(subject, action, subact): path} of the files present under ``root``."""
     out = {}
     pat = re.compile(r"^([a-z]+)_([12])\.txt$")
@@ -85,7 +89,8 @@ def _rodrigues(r):
     return np.eye(3) + s * kmat + (1 - c) * (kmat @ kmat)
 
 
-def forward_kinematics(rows, skeleton, zero_root=True):
+def forward_kinematics(rows: ArrayLike, skeleton: dict[str, Any],
+                       zero_root: bool = True) -> np.ndarray:
     """Joint positions (F, 32, 3) in mm (row-vector FK, method.md A.4), float32 like the logs."""
     rows = np.array(rows, dtype=np.float64)
     if zero_root:
@@ -105,7 +110,8 @@ def forward_kinematics(rows, skeleton, zero_root=True):
     return pos.astype(np.float32)
 
 
-def to_motion(rows, skeleton, fps=50.0, zero_root=True):
+def to_motion(rows: ArrayLike, skeleton: dict[str, Any], fps: float = 50.0,
+              zero_root: bool = True) -> Motion:
     """A Motion with the same FK as :func:`forward_kinematics` (Y up, mm)."""
     rows = np.array(rows, dtype=np.float64)
     if zero_root:
@@ -125,7 +131,8 @@ def to_motion(rows, skeleton, fps=50.0, zero_root=True):
                   scales=np.ones((f, 32, 3)))
 
 
-def test_indices_256(n1, n2, history=50, seed=1234567890):
+def test_indices_256(n1: int, n2: int, history: int = 50,
+                     seed: int = 1234567890) -> tuple[np.ndarray, np.ndarray]:
     """128 + 128 window starts for one action (``find_indices_256``, method.md A.7).
 
     n1, n2: 25 Hz lengths of subactions 1 and 2. Returns (starts1, starts2) with start =

@@ -9,6 +9,8 @@ Poses are root-zeroed (A.3) and rows 0, 2, 4, ... give 25 fps (A.2). ``joints``:
 ``"canonical19"`` the add-on's canonical joints.
 """
 import os
+from collections.abc import Callable, Collection
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +45,9 @@ def _contacts(rows, skeleton, anchors, key):
     return contacts, (resolve_period(contacts) if len(contacts) >= 2 else None), "contacts"
 
 
-def load_clip(path, skeleton, key, anchors=None, retimed=False, joints=h36m_layout.SKELETON):
+def load_clip(path: str, skeleton: dict[str, Any], key: str,
+              anchors: dict[str, tuple[int, list[int]]] | None = None, retimed: bool = False,
+              joints: str = h36m_layout.SKELETON) -> Clip:
     """One file as a :class:`~.mocap.Clip` at 25 fps; ``key`` names it in the anchor CSV.
 
     Raises ValueError when a re-timed clip is asked for and fewer than two contacts exist.
@@ -76,8 +80,11 @@ def load_clip(path, skeleton, key, anchors=None, retimed=False, joints=h36m_layo
                 None if full is None else np.asarray(full[sub], np.float64))
 
 
-def load_clips(root, skeleton, subjects, actions=h36m.ACTIONS, anchors=None, retimed=False,
-               joints=h36m_layout.SKELETON, log=print):
+def load_clips(root: str, skeleton: dict[str, Any], subjects: Collection[str] | None,
+               actions: Collection[str] = h36m.ACTIONS,
+               anchors: dict[str, tuple[int, list[int]]] | None = None, retimed: bool = False,
+               joints: str = h36m_layout.SKELETON,
+               log: Callable[[str], object] = print) -> dict[tuple[str, str, int], Clip]:
     """{(subject, action, subact): Clip} of the files under ``root`` (unusable ones logged)."""
     out = {}
     for (subj, action, sub), path in h36m.list_files(root, subjects, actions).items():

@@ -8,14 +8,16 @@ contact are dropped.
 """
 import fnmatch
 import os
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .bvh import read_bvh
 from .contacts import detect_contacts
 from .features import canonical_positions, resample, world_to_yup_mm
-from .motion import transform_points
+from .motion import Motion, transform_points
 from .period import estimate_period, period_from_contacts
 from .retime import resolve_period, retime_motion
 from .rig_mapping import map_motion
@@ -41,7 +43,8 @@ class Clip:
     full: np.ndarray = None
 
 
-def right_foot_contacts(positions, fps, up=(0.0, 1.0, 0.0)):
+def right_foot_contacts(positions: np.ndarray, fps: float,
+                        up: ArrayLike = (0.0, 1.0, 0.0)) -> np.ndarray:
     """Right-foot contact sample indices of canonical positions (F, J, 3)."""
     leg = float(np.median(np.linalg.norm(positions[:, _J["hip_r"]] - positions[:, _J["ankle_r"]],
                                          axis=-1)))
@@ -49,7 +52,8 @@ def right_foot_contacts(positions, fps, up=(0.0, 1.0, 0.0)):
                                       fps, up=up, leg_length=leg), dtype=np.int64)
 
 
-def load_bvh_clip(path, model_fps=25.0, retimed=False, unit_to_mm=10.0, mapping=None):
+def load_bvh_clip(path: str, model_fps: float = 25.0, retimed: bool = False,
+                  unit_to_mm: float = 10.0, mapping: dict[str, str] | None = None) -> Clip:
     """Read a Y-up BVH into a :class:`Clip` (re-timed on detected contacts if ``retimed``).
 
     mapping: {joint: bone} (a preset: bones matched ignoring case and namespace), by default
@@ -66,8 +70,9 @@ def load_bvh_clip(path, model_fps=25.0, retimed=False, unit_to_mm=10.0, mapping=
                             unit_to_mm)
 
 
-def clip_from_motion(motion, name, mapping, model_fps=25.0, retimed=False, unit_to_mm=10.0,
-                     to_world=None, up_axis=1):
+def clip_from_motion(motion: Motion, name: str, mapping: dict[str, str],
+                     model_fps: float = 25.0, retimed: bool = False, unit_to_mm: float = 10.0,
+                     to_world: ArrayLike | None = None, up_axis: int = 1) -> Clip:
     """A :class:`Clip` of ``motion`` with the canonical joints at ``mapping`` {joint: bone}.
 
     to_world: 4x4 matrix from the motion's space to a world whose up axis is ``up_axis``
@@ -101,7 +106,7 @@ def clip_from_motion(motion, name, mapping, model_fps=25.0, retimed=False, unit_
                 np.asarray(contacts, np.float64) * model_fps / motion.fps, motion.fps, retimed)
 
 
-def list_bvh(root, extensions=(".bvh",)):
+def list_bvh(root: str, extensions: tuple[str, ...] = (".bvh",)) -> list[str]:
     """Sorted relative paths of the motion files under ``root`` (.bvh by default)."""
     out = []
     for folder, _, files in os.walk(root):
@@ -111,7 +116,7 @@ def list_bvh(root, extensions=(".bvh",)):
     return sorted(out)
 
 
-def split_of(name, split):
+def split_of(name: str, split: Mapping[str, Iterable[str]]) -> str | None:
     """'train', 'validation', 'test' or None for a file name, from glob patterns."""
     base = os.path.basename(name)
     for part in ("test", "validation", "train"):
@@ -120,7 +125,7 @@ def split_of(name, split):
     return None
 
 
-def window_ends(length, history, future, stride=1):
+def window_ends(length: int, history: int, future: int, stride: int = 1) -> np.ndarray:
     """Last-observed indices e with ``e + 1 >= history`` and ``e + future < length``."""
     first = history - 1
     last = length - future - 1
