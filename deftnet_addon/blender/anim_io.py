@@ -35,7 +35,8 @@ def _slot_for(action, obj):
     return None
 
 
-def action_fcurves(action, obj=None):
+def action_fcurves(action: "bpy.types.Action",
+                   obj: "bpy.types.Object | None" = None) -> "list[bpy.types.FCurve]":
     """F-curves of ``action`` that animate ``obj`` (its assigned slot, or the first object slot)."""
     if not SLOTTED:
         return list(action.fcurves)
@@ -67,7 +68,7 @@ def _fcurve_new(bag, data_path, index, group):
     return fc
 
 
-def require_local(id_data, what):
+def require_local(id_data: "bpy.types.ID", what: str) -> None:
     """AnimIOError when ``id_data`` is linked from a library (read-only: edits to it would
     not be saved); library overrides and local data pass."""
     if id_data.library is not None:
@@ -75,7 +76,8 @@ def require_local(id_data, what):
                           "make it local or add a library override first")
 
 
-def assign_action(obj, action, slot=None):
+def assign_action(obj: "bpy.types.Object", action: "bpy.types.Action",
+                  slot: "bpy.types.ActionSlot | None" = None) -> None:
     """Make ``action`` the active action of ``obj`` (and its slot on 4.4+)."""
     adt = obj.animation_data or obj.animation_data_create()
     adt.action = action
@@ -85,7 +87,7 @@ def assign_action(obj, action, slot=None):
             adt.action_slot = slot
 
 
-def sample_fcurve(fc, frames):
+def sample_fcurve(fc: "bpy.types.FCurve", frames: np.ndarray) -> np.ndarray:
     """Values of ``fc`` at integer ``frames``: straight from the keys when the curve is keyed on
     exactly those frames, else by ``FCurve.evaluate``."""
     n = len(fc.keyframe_points)
@@ -98,7 +100,7 @@ def sample_fcurve(fc, frames):
     return np.fromiter((fc.evaluate(f) for f in frames), dtype=np.float64, count=len(frames))
 
 
-def action_frame_range(action):
+def action_frame_range(action: "bpy.types.Action") -> tuple[int, int]:
     """Integer (first, last) frame of an action's keys (its manual range when set)."""
     start, end = action.frame_range
     return int(np.floor(start + 0.5)), int(np.floor(end + 0.5))
@@ -119,7 +121,7 @@ def _ordered_bones(armature):
     return order
 
 
-def armature_action(obj):
+def armature_action(obj: "bpy.types.Object | None") -> "tuple[bpy.types.Object, bpy.types.Action]":
     """``(obj, action)`` for an armature with an active action; AnimIOError otherwise."""
     if obj is None or obj.type != 'ARMATURE':
         raise AnimIOError("Select an armature first")
@@ -129,7 +131,7 @@ def armature_action(obj):
     return obj, action
 
 
-def keys_bones(action, obj):
+def keys_bones(action: "bpy.types.Action", obj: "bpy.types.Object") -> bool:
     """True when ``action`` keys at least one bone of armature ``obj``."""
     bones = obj.data.bones
     for fc in action_fcurves(action, obj):
@@ -139,7 +141,7 @@ def keys_bones(action, obj):
     return False
 
 
-def armature_actions(obj):
+def armature_actions(obj: "bpy.types.Object") -> "list[bpy.types.Action]":
     """The actions of armature ``obj``: its active action, its NLA strips' actions (glTF
     animations) and actions kept only by a fake user (FBX takes, a library of clips) that key
     its bones; periodic actions this add-on wrote are left out."""
@@ -156,7 +158,8 @@ def armature_actions(obj):
     return found
 
 
-def read_motion(obj, action=None, frame_range=None):
+def read_motion(obj: "bpy.types.Object | None", action: "bpy.types.Action | None" = None,
+                frame_range: tuple[int, int] | None = None) -> tuple[Motion, dict[str, set[str]]]:
     """Sample ``action`` (default: the active one) on ``obj`` into a Motion at every frame.
 
     Returns ``(motion, animated)`` where ``animated`` maps bone name to the set of channel
@@ -214,7 +217,7 @@ def read_motion(obj, action=None, frame_range=None):
     return motion, animated
 
 
-def scene_fps(scene):
+def scene_fps(scene: "bpy.types.Scene") -> float:
     """Frames per second of ``scene`` (fps / fps_base)."""
     return scene.render.fps / scene.render.fps_base
 
@@ -233,7 +236,10 @@ def _rotation_channels(motion, i, mode):
     return "rotation_euler", np.unwrap(quat.to_euler(q, mode), axis=0)
 
 
-def write_action(obj, motion, animated, name, cyclic=False, offset_bone=None):
+def write_action(obj: "bpy.types.Object", motion: Motion, animated: dict[str, set[str]],
+                 name: str, cyclic: bool = False,
+                 offset_bone: str | None = None
+                 ) -> "tuple[bpy.types.Action, bpy.types.ActionSlot | None]":
     """Write ``motion`` into a new action ``name`` keyed on every frame (LINEAR keys).
 
     animated: {bone: {channel props}} to key (bones' current rotation modes pick the
@@ -282,6 +288,6 @@ def write_action(obj, motion, animated, name, cyclic=False, offset_bone=None):
     return action, slot
 
 
-def world_joint_positions(obj, motion):
+def world_joint_positions(obj: "bpy.types.Object", motion: Motion) -> np.ndarray:
     """World-space bone heads (F, B, 3) of ``motion`` on armature object ``obj``."""
     return transform_points(np.array(obj.matrix_world), joint_positions(motion))

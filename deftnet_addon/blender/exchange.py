@@ -8,6 +8,7 @@ import os
 import re
 import sys
 import tempfile
+from collections.abc import Iterable, Sequence
 
 import bpy
 import numpy as np
@@ -21,7 +22,7 @@ class ExchangeError(DeftNetError, ValueError):
     """A file that cannot be read or written (unreadable, unsupported, no animated armature)."""
 
 
-def first_line(err) -> str:
+def first_line(err: BaseException) -> str:
     """The message that matters in an operator error (the last ``XError: ...`` line of a
     wrapped Python traceback, else the last line that is not traceback noise)."""
     lines = [ln.strip() for ln in str(err).strip().splitlines() if ln.strip()]
@@ -168,7 +169,7 @@ def open_input(path: str) -> str:
     return ext.lstrip(".")
 
 
-def animated_armatures(name: str = "") -> list:
+def animated_armatures(name: str = "") -> "list[bpy.types.Object]":
     """Armatures of the current file that have an action (only ``name`` when given)."""
     objs = [o for o in bpy.data.objects if o.type == 'ARMATURE']
     if name:
@@ -200,7 +201,7 @@ def _select_only(objects):
     bpy.context.view_layer.objects.active = objects[0]
 
 
-def keep_only_actions(actions) -> None:
+def keep_only_actions(actions: "Iterable[bpy.types.Action]") -> None:
     """Remove every other action from the file, so that exporters that write "all actions"
     write exactly these (call only when the file is not saved afterwards)."""
     keep = {a.name for a in actions}
@@ -208,7 +209,8 @@ def keep_only_actions(actions) -> None:
         bpy.data.actions.remove(action)
 
 
-def export_motion(path: str, fmt: str, armatures, actions) -> None:
+def export_motion(path: str, fmt: str, armatures: "Sequence[bpy.types.Object]",
+                  actions: "Sequence[bpy.types.Action]") -> None:
     """Write ``armatures`` with ``actions`` to ``path``: FBX (one take per action), GLB (one
     animation per action) or BVH (one armature, one action), baked on every frame at the
     scene's frame rate, bone names and rest pose as they are. FBX and GLB write every action
@@ -254,7 +256,7 @@ def _bvh_to_world_y_up(path, obj):
         fh.write(text)
 
 
-def check_written(path: str, rigs, frame_counts) -> None:
+def check_written(path: str, rigs: Iterable[Iterable[str]], frame_counts: Iterable[int]) -> None:
     """Import ``path`` into an empty file and check it: armatures with exactly the bone names
     of ``rigs`` (a list of bone-name lists) and, for each expected action length in
     ``frame_counts``, an action of that many frames (±1). Replaces the current file."""

@@ -1,11 +1,13 @@
 """Saving verified copies of the current .blend file."""
+from collections.abc import Iterable
+
 import bpy
 
 from ..core import output_files
 from ..core.output_files import OutputError
 
 
-def save_blend_copy(path: str, actions=()) -> None:
+def save_blend_copy(path: str, actions: Iterable[str] = ()) -> None:
     """Save a compressed copy of the current file at ``path``, atomically and verified.
 
     The copy is written under a temporary name in the same folder, read back (it must
