@@ -8,21 +8,23 @@ the paper's Figure 2), ``ground_truth`` (the action, as the reference of predict
 side-view camera, so every cell has exactly the same scale and view; row labels and frame
 numbers are text objects, each row has a floor line, a red marker under the right foot
 flags the cell nearest to each right-foot contact, and each forecast cell shows its MPJPE
-against the action. Everything temporary (scene, objects,
-meshes, camera, world, render result) is removed afterwards, so the user's scene is left as
-it was.
+against the action. Where everything goes is :mod:`core.grid_layout`; this module only
+turns that layout into Blender objects, a camera and render settings. Everything temporary
+(scene, objects, meshes, camera, world, render result) is removed afterwards, so the user's
+scene is left as it was.
 """
 import os
 import time
 from dataclasses import dataclass, field
+from typing import Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import bpy
 import numpy as np
 
-from ..core import output_files, preview
+from ..core import grid_layout, output_files, preview
 from ..core import retime as core_retime
 from ..core.errors import DeftNetError
-from ..core.features import canonical_positions, heading_rotation, world_to_yup_mm
+from ..core.features import canonical_positions
 from ..core.motion import transform_points
 from ..core.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS
 from . import anim_io, ghosts, markers, pipeline
@@ -35,7 +37,8 @@ COLORS = {"original": (0.25, 0.25, 0.3), "retimed": (0.55, 0.2, 0.75),
           "ground_truth": preview.ROW_COLORS["ground_truth"],
           "histrep": preview.ROW_COLORS["histrep"], "deftnet": preview.ROW_COLORS["deftnet"]}
 CONTACT_COLOR = (0.9, 0.05, 0.05)
-CELL_PX = 240                       # pixel height of one cell
+FLOOR_COLOR = (0.55, 0.55, 0.55)
+TEXT_COLOR = (0.05, 0.05, 0.05)
 FUTURE_STEPS = (1, 5, 10, 15, 20, 25)
 _J = {n: i for i, n in enumerate(CANONICAL_JOINTS)}
 
@@ -49,15 +52,15 @@ class GridResult:
     """path; rows; frames (column frames); size (width, height) px; cells: {(row, col):
     (x0, y0, x1, y1)} pixel boxes with the origin at the top left; seconds spent rendering."""
     path: str
-    rows: list
-    frames: list
-    size: tuple
-    cells: dict = field(default_factory=dict)
+    rows: List[str]
+    frames: List[int]
+    size: Tuple[int, int]
+    cells: Dict[Tuple[int, int], grid_layout.PixelBox] = field(default_factory=dict)
     seconds: float = 0.0
-    start: int = None
+    start: Optional[int] = None
 
 
-def parse_rows(text):
+def parse_rows(text: Union[str, Sequence[str]]) -> List[str]:
     """Row names from ``"a,b"`` (or a list); raises GridError on unknown or empty rows."""
     items = [r.strip() for r in (text.split(",") if isinstance(text, str) else text) if r.strip()]
     if not items:
@@ -68,7 +71,7 @@ def parse_rows(text):
     return items
 
 
-def parse_frames(text):
+def parse_frames(text: Union[None, str, Sequence[int]]) -> Optional[List[int]]:
     """Column frames from ``"10,20,30"`` / ``"10-40:5"`` (or a list); None when empty."""
     if text is None or (isinstance(text, str) and not text.strip()):
         return None
@@ -88,7 +91,7 @@ def parse_frames(text):
     return out
 
 
-def check_output(path):
+def check_output(path: str) -> None:
     """Raise GridError unless a PNG can be written at ``path``."""
     if not path:
         raise GridError("no output path given")
@@ -104,6 +107,19 @@ def check_output(path):
 
 
 # ---- the motions of the rows ----------------------------------------------------------------
+@dataclass
+class _Clip:
+    """An action's canonical joints in world space, and what its rows are made from."""
+    obj: object
+    action: object
+    motion: object
+    mapping: dict
+    base: np.ndarray                                   # (F, J, 3) world, frames first..last
+    first: int
+    last: int
+    contacts: list
+
+
 def _world(obj, motion, mapping):
     return transform_points(np.array(obj.matrix_world), canonical_positions(motion, mapping))
 
@@ -118,111 +134,141 @@ def _contacts_of(obj, action, mapping):
         return found
 
 
-def build_rows(obj, action, rows, frames=None, start=None, mapping=None):
+def _frame_range(motion, count):
+    """First and last frame of ``count`` samples of ``motion``."""
+    first = int(round(motion.frame_start))
+    return first, first + count - 1
+
+
+def _series(clip, row):
+    """``(first frame, world poses (F, J, 3), contacts)`` of a row made from the action."""
+    if row != "retimed":
+        return clip.first, clip.base, clip.contacts
+    if len(clip.contacts) < 2:
+        raise GridError(f"the re-timed row needs at least two right-foot contacts on "
+                        f"{clip.action.name!r}; found {len(clip.contacts)} (mark or detect them)")
+    period = core_retime.resolve_period(clip.contacts, "MEDIAN", fps=clip.motion.fps)
+    res = core_retime.retime_motion(clip.motion, clip.contacts, period,
+                                    root=pipeline.root_index(clip.motion),
+                                    up=pipeline.armature_up(clip.obj))
+    return int(res.motion.frame_start), _world(clip.obj, res.motion, clip.mapping), res.contacts
+
+
+def _forecast_start(clip, data, models, frames, start, lo, hi):
+    """The last observed frame of the forecasts; raises GridError when a model's history
+    is too short there."""
+    need = {}
+    for model in models:
+        if model in data.failed:
+            raise GridError(data.failed[model])
+        need[model] = data.first + data.first_predictable(model)
+    fps = clip.motion.fps
+    if start is None and frames:
+        start = min(frames) - 1
+    elif start is None:               # mid-action, with a second of future in every row
+        start = min(max(max(need.values()), (lo + hi) // 2 - int(fps / 2)),
+                    hi - int(np.ceil(fps)))
+    start = int(start)
+    for model, frame in need.items():
+        if start < frame:
+            raise GridError(f"history too short for {LABELS[model]} at frame {start}: it "
+                            f"needs {frame - clip.first + 1} frames, from frame {frame}")
+    return start
+
+
+def _forecasts(clip, models, frames, start, lo, hi):
+    """``(frames, start, {model: (poses, no contacts)}, {model: MPJPE (C,) mm})`` of the
+    forecast rows; frames default to 1-25 model steps after ``start``."""
+    fps = clip.motion.fps
+    predictor = ghosts.get_predictor(ghosts._threads())
+    data = ghosts.ActionData(clip.obj, clip.action, predictor, clip.mapping)
+    start = _forecast_start(clip, data, models, frames, start, lo, hi)
+    if frames is None:
+        frames = sorted({start + int(round(k * fps / data.model_fps)) for k in FUTURE_STEPS})
+    horizon = start + data.frames * fps / data.model_fps
+    late = [f for f in frames if f <= start or f > horizon + 1e-6]
+    if late:
+        raise GridError(f"frames {late} are outside the forecast from frame {start} "
+                        f"(frames {start + 1}-{int(horizon)})")
+    truth, valid = preview.sample_frames(clip.base, np.asarray(frames, float) - clip.first)
+    t = (np.asarray(frames, float) - start) * data.model_fps / fps
+    cells, errors = {}, {}
+    for model in models:
+        fut = data.prediction(predictor, model, start - data.first)
+        if fut is None:
+            raise GridError(data.failed.get(model, f"{model} cannot predict at {start}"))
+        seq = np.concatenate((clip.base[start - clip.first][None], fut), axis=0)  # offset 0 = now
+        poses = preview.sample_frames(seq, t)[0]
+        err = np.linalg.norm(poses - truth, axis=-1).mean(axis=-1) * data.unit_to_mm
+        cells[model] = (poses, np.zeros(len(frames), bool))
+        errors[model] = np.where(valid, err, np.nan)
+    return frames, start, cells, errors
+
+
+def _default_frames(series, lo, hi):
+    """Two re-timed cycles in quarter-cycle steps, else six frames across ``lo``-``hi``."""
+    frames = []
+    if "retimed" in series:
+        rc = series["retimed"][2]
+        period = float(np.median(np.diff(rc)))
+        frames = [f for f in (int(round(rc[0] + j * period / 4)) for j in range(9))
+                  if lo <= f <= hi]
+    if len(frames) < 3:
+        frames = list(np.linspace(lo, hi, 6).round().astype(int))
+    return frames
+
+
+def _contact_cells(frames, contacts):
+    """(C,) bool: the column nearest to each contact, where one lies within half a step."""
+    at = np.asarray(frames, float)
+    spacing = float(np.median(np.diff(at))) if len(at) > 1 else 1.0
+    flags = np.zeros(len(at), bool)
+    for c in contacts:
+        d = np.abs(at - c)
+        if d.min() <= spacing / 2 + 1e-9:
+            flags[int(np.argmin(d))] = True
+    return flags
+
+
+def _sampled(series, row, frames):
+    """``(poses (C, J, 3), contact cells (C,))`` of a row made from the action at ``frames``."""
+    f0, pos, contacts = series
+    values, valid = preview.sample_frames(pos, np.asarray(frames, float) - f0)
+    if not valid.all():
+        bad = [f for f, v in zip(frames, valid) if not v]
+        raise GridError(f"frames {bad} are outside the {LABELS[row].lower()} motion "
+                        f"(frames {f0}-{f0 + len(pos) - 1})")
+    return values, _contact_cells(frames, contacts)
+
+
+def build_rows(obj: bpy.types.Object, action: bpy.types.Action, rows: Sequence[str],
+               frames: Optional[Sequence[int]] = None, start: Optional[int] = None,
+               mapping: Optional[Dict[str, str]] = None) -> tuple:
     """``(frames, start, {row: (poses (C, J, 3) world, contact cells (C,) bool)}, fps,
     {forecast row: MPJPE (C,) in mm against the action})``; joints from the armature's rig
     mapping, or ``mapping`` ({joint: bone})."""
     motion, _ = anim_io.read_motion(obj, action)
     mapping = pipeline.rig_mapping(obj, mapping)       # raises MappingError
     base = _world(obj, motion, mapping)
-    first = int(round(motion.frame_start))
-    last = first + len(base) - 1
-    fps = motion.fps
-    contacts = _contacts_of(obj, action, mapping)
-    series = {}                                        # row -> (first frame, positions, contacts)
-    for row in rows:
-        if row in ("original", "ground_truth"):
-            series[row] = (first, base, contacts)
-        elif row == "retimed":
-            if len(contacts) < 2:
-                raise GridError(f"the re-timed row needs at least two right-foot contacts on "
-                                f"{action.name!r}; found {len(contacts)} (mark or detect them)")
-            period = core_retime.resolve_period(contacts, "MEDIAN", fps=fps)
-            res = core_retime.retime_motion(motion, contacts, period,
-                                            root=pipeline.root_index(motion),
-                                            up=pipeline.armature_up(obj))
-            series[row] = (int(res.motion.frame_start), _world(obj, res.motion, mapping),
-                           res.contacts)
+    first, last = _frame_range(motion, len(base))
+    clip = _Clip(obj, action, motion, mapping, base, first, last,
+                 _contacts_of(obj, action, mapping))
+    series = {row: _series(clip, row) for row in rows if row not in PREDICTED}
     lo = max([f0 for f0, _, _ in series.values()] + [first])
     hi = min([f0 + len(pos) - 1 for f0, pos, _ in series.values()] + [last])
     predicted = [r for r in rows if r in PREDICTED]
-    preds = {}
+    forecasts, errors = {}, {}
     if predicted:
-        predictor = ghosts.get_predictor(ghosts._threads())
-        data = ghosts.ActionData(obj, action, predictor, mapping)
-        need = {}
-        for model in predicted:
-            if model in data.failed:
-                raise GridError(data.failed[model])
-            need[model] = data.first + data.first_predictable(model)
-        if start is None and frames:
-            start = min(frames) - 1
-        elif start is None:               # mid-action, with a second of future in every row
-            start = min(max(max(need.values()), (lo + hi) // 2 - int(fps / 2)),
-                        hi - int(np.ceil(fps)))
-        start = int(start)
-        for model in predicted:
-            if start < need[model]:
-                raise GridError(f"history too short for {LABELS[model]} at frame {start}: it "
-                                f"needs {need[model] - first + 1} frames, from frame {need[model]}")
-        if frames is None:
-            frames = sorted({start + int(round(k * fps / data.model_fps)) for k in FUTURE_STEPS})
-        horizon = start + data.frames * fps / data.model_fps
-        late = [f for f in frames if f <= start or f > horizon + 1e-6]
-        if late:
-            raise GridError(f"frames {late} are outside the forecast from frame {start} "
-                            f"(frames {start + 1}-{int(horizon)})")
-        for model in predicted:
-            fut = data.prediction(predictor, model, start - data.first)
-            if fut is None:
-                raise GridError(data.failed.get(model, f"{model} cannot predict at {start}"))
-            seq = np.concatenate((base[start - first][None], fut), axis=0)   # offset 0 = now
-            t = (np.asarray(frames, float) - start) * data.model_fps / fps
-            preds[model] = preview.sample_frames(seq, t)[0]
+        frames, start, forecasts, errors = _forecasts(clip, predicted, frames, start, lo, hi)
     if frames is None:
-        frames = []
-        if "retimed" in series:                       # two cycles in quarter-cycle steps
-            rc = series["retimed"][2]
-            period = float(np.median(np.diff(rc)))
-            frames = [f for f in (int(round(rc[0] + j * period / 4)) for j in range(9))
-                      if lo <= f <= hi]
-        if len(frames) < 3:
-            frames = list(np.linspace(lo, hi, 6).round().astype(int))
+        frames = _default_frames(series, lo, hi)
     frames = [int(f) for f in frames]
-    out, errors = {}, {}
-    spacing = float(np.median(np.diff(frames))) if len(frames) > 1 else 1.0
-    for row in rows:
-        if row in preds:
-            out[row] = (preds[row], np.zeros(len(frames), bool))
-            truth, valid = preview.sample_frames(base, np.asarray(frames, float) - first)
-            err = np.linalg.norm(preds[row] - truth, axis=-1).mean(axis=-1) * data.unit_to_mm
-            errors[row] = np.where(valid, err, np.nan)
-            continue
-        f0, pos, rc = series[row]
-        t = np.asarray(frames, float) - f0
-        values, valid = preview.sample_frames(pos, t)
-        if not valid.all():
-            bad = [f for f, v in zip(frames, valid) if not v]
-            raise GridError(f"frames {bad} are outside the {LABELS[row].lower()} motion "
-                            f"(frames {f0}-{f0 + len(pos) - 1})")
-        flags = np.zeros(len(frames), bool)
-        for c in rc:
-            d = np.abs(np.asarray(frames, float) - c)
-            if d.min() <= spacing / 2 + 1e-9:
-                flags[int(np.argmin(d))] = True
-        out[row] = (values, flags)
-    return frames, start, out, fps, errors
+    out = {row: forecasts[row] if row in forecasts else _sampled(series[row], row, frames)
+           for row in rows}
+    return frames, start, out, motion.fps, errors
 
 
-# ---- layout and render ----------------------------------------------------------------------
-def _facing(poses):
-    """Mean horizontal facing direction (x, y) of world Z-up poses (N, J, 3)."""
-    r = heading_rotation(world_to_yup_mm(poses, 2, 1.0))          # maps heading to +Z (Y up)
-    fwd = np.stack((r[:, 2, 0], -r[:, 2, 2]), axis=-1).mean(axis=0)
-    n = np.linalg.norm(fwd)
-    return fwd / n if n > 1e-9 else np.array([1.0, 0.0])
-
-
+# ---- the scene ------------------------------------------------------------------------------
 def _mesh_object(scene, name, verts, faces, color):
     mesh = bpy.data.meshes.new(name)
     mesh.from_pydata(np.asarray(verts).tolist(), [], faces)
@@ -233,27 +279,74 @@ def _mesh_object(scene, name, verts, faces, color):
     return obj
 
 
-def _box(scene, name, lo, hi, color):
-    x0, y0, z0 = lo
-    x1, y1, z1 = hi
+def _box(scene, name, box, color):
+    (x0, y0, z0), (x1, y1, z1) = box.lo, box.hi
     v = [(x0, y0, z0), (x1, y0, z0), (x1, y1, z0), (x0, y1, z0),
          (x0, y0, z1), (x1, y0, z1), (x1, y1, z1), (x0, y1, z1)]
     f = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]
     return _mesh_object(scene, name, v, f, color)
 
 
-def _text(scene, name, body, location, size, align='CENTER', color=(0.05, 0.05, 0.05)):
+def _text(scene, name, body, spot, color=TEXT_COLOR):
     curve = bpy.data.curves.new(name, type='FONT')
     curve.body = body
-    curve.size = size
-    curve.align_x = align
+    curve.size = spot.size
+    curve.align_x = spot.align
     curve.align_y = 'CENTER'
     obj = bpy.data.objects.new(name, curve)
-    obj.location = location
+    obj.location = spot.location
     obj.rotation_euler = (np.pi / 2, 0.0, 0.0)                     # face the -Y camera
     obj.color = tuple(color) + (1.0,)
     scene.collection.objects.link(obj)
     return obj
+
+
+def _add_rows(scene, layout, rows, frames, cells, errors):
+    """Every row's figures, contact bars, error notes, floor line and label."""
+    rotation = grid_layout.facing_rotation(cells[rows[0]][0])       # walks to the right
+    # reference for every column: the first non-predicted row's hips, so a forecast's drift shows
+    ref_row = next((r for r in rows if r not in PREDICTED), rows[0])
+    for r, row in enumerate(rows):
+        poses, flags = cells[row]
+        anchors = cells[ref_row][0] if row in PREDICTED else poses
+        placed = grid_layout.place_poses(poses, anchors, float(np.min(anchors[..., 2])),
+                                         rotation, layout.cell_origins(r))
+        verts = preview.stick_vertices(placed, CANONICAL_PARENTS, layout.bone_radius)
+        for c, frame in enumerate(frames):
+            _mesh_object(scene, f"{row} {frame}", verts[c], ghosts.TOPOLOGY[2], COLORS[row])
+            if row in errors and np.isfinite(errors[row][c]):
+                _text(scene, f"error {row} {frame}", f"MPJPE {errors[row][c]:.0f} mm",
+                      layout.error_note(r, c), COLORS[row])
+            if flags[c]:
+                _box(scene, f"contact {row} {frame}",
+                     layout.contact_bar(r, placed[c, _J["ankle_r"], 0]), CONTACT_COLOR)
+        _box(scene, f"floor {row}", layout.floor_line(r), FLOOR_COLOR)
+        _text(scene, f"label {row}", LABELS[row], layout.row_label(r), COLORS[row])
+
+
+def _add_headers(scene, layout, rows, frames, cells, start, fps):
+    """Frame numbers over the columns (red over a contact) and the contact bars' legend."""
+    forecast = start is not None and any(r in PREDICTED for r in rows)
+    for c, f in enumerate(frames):
+        text = f"frame {f} (+{(f - start) / fps:.2f} s)" if forecast else f"frame {f}"
+        contact = any(cells[r][1][c] for r in rows)
+        _text(scene, f"frame {f}", text, layout.frame_header(c),
+              CONTACT_COLOR if contact else TEXT_COLOR)
+    if any(cells[r][1].any() for r in rows):
+        _text(scene, "legend", "red bar: right-foot\ncontact", layout.legend(), CONTACT_COLOR)
+
+
+def _add_camera(scene, layout):
+    frame = layout.camera()
+    cam_data = bpy.data.cameras.new("DeFT-Net Grid Camera")
+    cam_data.type = 'ORTHO'
+    cam_data.ortho_scale = frame.ortho_scale
+    cam_data.clip_start, cam_data.clip_end = frame.clip_start, frame.clip_end
+    cam = bpy.data.objects.new("DeFT-Net Grid Camera", cam_data)
+    cam.location = frame.location
+    cam.rotation_euler = (np.pi / 2, 0.0, 0.0)                     # looks along +Y
+    scene.collection.objects.link(cam)
+    scene.camera = cam
 
 
 def _remove_scene(scene, keep_images):
@@ -278,8 +371,11 @@ def _remove_scene(scene, keep_images):
             bpy.data.images.remove(img)
 
 
-def render_grid(obj, action, path, rows="ground_truth,histrep,deftnet", frames=None,
-                start=None, progress=None, mapping=None):
+def render_grid(obj: bpy.types.Object, action: Optional[bpy.types.Action], path: str,
+                rows: Union[str, Sequence[str]] = "ground_truth,histrep,deftnet",
+                frames: Union[None, str, Sequence[int]] = None, start: Optional[int] = None,
+                progress: Optional[Callable[[float], None]] = None,
+                mapping: Optional[Dict[str, str]] = None) -> GridResult:
     """Render the grid of ``rows`` x ``frames`` of armature ``obj``'s ``action`` to PNG ``path``.
 
     frames: column frames (None chooses them); start: last observed frame of the forecasts
@@ -297,86 +393,20 @@ def render_grid(obj, action, path, rows="ground_truth,histrep,deftnet", frames=N
     frames, start, cells, fps, errors = build_rows(obj, action, rows, parse_frames(frames), start,
                                                    mapping)
     report(0.3)
-    allposes = np.concatenate([p for p, _ in cells.values()])
-    height = preview.figure_height(allposes)
-    fx, fy = _facing(cells[rows[0]][0])
-    yaw = -np.arctan2(fy, fx)                          # turn the facing to +X (walks right)
-    rot = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
-    cell_w, cell_h = 0.9 * height, 1.3 * height
-    left = 1.0 * height                                # margin for the row labels
-    top = 0.35 * height                                # margin for the frame numbers
-    n_rows, n_cols = len(rows), len(frames)
-    radius = 0.012 * height
+    height = preview.figure_height(np.concatenate([p for p, _ in cells.values()]))
+    layout = grid_layout.GridLayout(len(rows), len(frames), height)
     keep_images = {img.name for img in bpy.data.images}
     scene = bpy.data.scenes.new("DeFT-Net Grid (temporary)")
     t0 = time.perf_counter()
     try:
-        # reference for every column: the first non-predicted row's hips, so a forecast's drift shows
-        ref_row = next((r for r in rows if r not in PREDICTED), rows[0])
-        for r, row in enumerate(rows):
-            poses, flags = cells[row]
-            ref_poses = poses if row not in PREDICTED else cells[ref_row][0]
-            floor = float(np.min(poses[..., 2])) if row not in PREDICTED else \
-                float(np.min(cells[ref_row][0][..., 2]))
-            z_base = -(r + 1) * cell_h + 0.12 * height          # the row's floor
-            for c in range(n_cols):
-                centre = np.array([ref_poses[c, _J["hips"], 0], ref_poses[c, _J["hips"], 1], floor])
-                p = (poses[c] - centre) @ rot.T + np.array([c * cell_w, 0.0, z_base])
-                verts = preview.stick_vertices(p, CANONICAL_PARENTS, radius)
-                _mesh_object(scene, f"{row} {frames[c]}", verts, ghosts.TOPOLOGY[2], COLORS[row])
-                if row in errors and np.isfinite(errors[row][c]):
-                    _text(scene, f"error {row} {frames[c]}", f"MPJPE {errors[row][c]:.0f} mm",
-                          (c * cell_w, -0.5 * height, z_base - 0.075 * height),
-                          0.07 * height, color=COLORS[row])
-                if flags[c]:
-                    foot = p[_J["ankle_r"]]
-                    half = 0.07 * height
-                    _box(scene, f"contact {row} {frames[c]}",
-                         (foot[0] - half, -half, z_base - 0.025 * height),
-                         (foot[0] + half, half, z_base - 0.005 * height), CONTACT_COLOR)
-            x0, x1 = -0.45 * cell_w, (n_cols - 0.55) * cell_w
-            _box(scene, f"floor {row}", (x0, -0.3 * height, z_base - 0.03 * height),
-                 (x1, 0.3 * height, z_base - 0.02 * height), (0.55, 0.55, 0.55))
-            _text(scene, f"label {row}", LABELS[row],
-                  (-0.5 * cell_w - 0.05 * height, -0.5 * height, z_base + 0.5 * height),
-                  0.13 * height, align='RIGHT', color=COLORS[row])
-        for c, f in enumerate(frames):
-            text = f"frame {f}" if start is None or not any(r in PREDICTED for r in rows) else \
-                f"frame {f} (+{(f - start) / fps:.2f} s)"
-            contact = any(cells[r][1][c] for r in rows)
-            _text(scene, f"frame {f}", text, (c * cell_w, -0.5 * height, 0.5 * top),
-                  0.1 * height, color=CONTACT_COLOR if contact else (0.05, 0.05, 0.05))
-        if any(cells[r][1].any() for r in rows):
-            _text(scene, "legend", "red bar: right-foot\ncontact",
-                  (-0.5 * cell_w - 0.05 * height, -0.5 * height, 0.5 * top), 0.07 * height,
-                  align='RIGHT', color=CONTACT_COLOR)
+        _add_rows(scene, layout, rows, frames, cells, errors)
+        _add_headers(scene, layout, rows, frames, cells, start, fps)
         report(0.5)
-        # camera and render settings
-        width_u = left + n_cols * cell_w
-        height_u = top + n_rows * cell_h
-        x_min, z_max = -0.5 * cell_w - left, top
-        units_per_px = cell_h / CELL_PX
-        res_x, res_y = int(round(width_u / units_per_px)), int(round(height_u / units_per_px))
-        cam_data = bpy.data.cameras.new("DeFT-Net Grid Camera")
-        cam_data.type = 'ORTHO'
-        cam_data.ortho_scale = max(width_u, height_u)
-        cam_data.clip_start, cam_data.clip_end = 0.01 * height, 100.0 * height
-        cam = bpy.data.objects.new("DeFT-Net Grid Camera", cam_data)
-        cam.location = (x_min + width_u / 2, -20.0 * height, z_max - height_u / 2)
-        cam.rotation_euler = (np.pi / 2, 0.0, 0.0)
-        scene.collection.objects.link(cam)
-        scene.camera = cam
-        _write_render(scene, res_x, res_y, path)
+        _add_camera(scene, layout)
+        _write_render(scene, *layout.size, path)
         seconds = time.perf_counter() - t0
         report(1.0)
-        boxes = {}
-        for r in range(n_rows):
-            for c in range(n_cols):
-                x0 = (c * cell_w - 0.5 * cell_w - x_min) / units_per_px
-                y0 = (z_max - (-r * cell_h)) / units_per_px
-                boxes[(r, c)] = (int(x0), int(y0), int(x0 + cell_w / units_per_px),
-                                 int(y0 + cell_h / units_per_px))
-        return GridResult(path, rows, frames, (res_x, res_y), boxes, seconds, start)
+        return GridResult(path, rows, frames, layout.size, layout.pixel_boxes(), seconds, start)
     finally:
         _remove_scene(scene, keep_images)
 
