@@ -41,6 +41,7 @@ FLOOR_COLOR = (0.55, 0.55, 0.55)
 TEXT_COLOR = (0.05, 0.05, 0.05)
 FUTURE_STEPS = (1, 5, 10, 15, 20, 25)
 _J = {n: i for i, n in enumerate(CANONICAL_JOINTS)}
+RowCells = Dict[str, Tuple[np.ndarray, np.ndarray]]    # {row: (poses (C, J, 3), contacts (C,))}
 
 
 class GridError(DeftNetError, ValueError):
@@ -50,7 +51,8 @@ class GridError(DeftNetError, ValueError):
 @dataclass
 class GridResult:
     """path; rows; frames (column frames); size (width, height) px; cells: {(row, col):
-    (x0, y0, x1, y1)} pixel boxes with the origin at the top left; seconds spent rendering."""
+    (x0, y0, x1, y1)} pixel boxes with the origin at the top left; seconds spent rendering;
+    start: the forecasts' last observed frame (as given, or None, without forecast rows)."""
     path: str
     rows: List[str]
     frames: List[int]
@@ -243,7 +245,8 @@ def _sampled(series, row, frames):
 
 def build_rows(obj: bpy.types.Object, action: bpy.types.Action, rows: Sequence[str],
                frames: Optional[Sequence[int]] = None, start: Optional[int] = None,
-               mapping: Optional[Dict[str, str]] = None) -> tuple:
+               mapping: Optional[Dict[str, str]] = None
+               ) -> Tuple[List[int], Optional[int], RowCells, float, Dict[str, np.ndarray]]:
     """``(frames, start, {row: (poses (C, J, 3) world, contact cells (C,) bool)}, fps,
     {forecast row: MPJPE (C,) in mm against the action})``; joints from the armature's rig
     mapping, or ``mapping`` ({joint: bone})."""
