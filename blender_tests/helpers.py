@@ -1,5 +1,6 @@
 """Shared helpers of the test suite: the installed package, data locations, scene set-up."""
 import importlib
+import json
 import os
 import re
 
@@ -9,6 +10,8 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PKG = "bl_ext.user_default.deftnet"
 SAMPLE_RIGS = os.path.join(ROOT, "sample_rigs")
+with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as _fh:
+    SAMPLE_RIG_INFO = json.load(_fh)    # {file: armature, action, fps, frame_range, contacts...}
 MOCAP = os.environ.get("DEFTNET_MOCAP",
                        os.path.join(os.path.dirname(ROOT), "shared", "data", "mocap"))
 
@@ -52,6 +55,19 @@ def activate(obj):
         other.select_set(False)
     obj.select_set(True)
     bpy.context.view_layer.objects.active = obj
+
+
+def open_sample_rig(name):
+    """Open ``sample_rigs/<name>``, its armature the only selected, active object;
+    ``(armature, action, info)``."""
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLE_RIGS, name), load_ui=False)
+    info = SAMPLE_RIG_INFO[name]
+    obj = bpy.data.objects[info["armature"]]
+    activate(obj)
+    action = obj.animation_data.action
+    assert action.name == info["action"]
+    assert installed("blender.anim_io").scene_fps(bpy.context.scene) == info["fps"]
+    return obj, action, info
 
 
 def action_keys(action, obj):

@@ -12,15 +12,13 @@ import bpy
 import numpy as np
 import pytest
 
-from helpers import (CMU_ORIGINAL, MOCAP, ROOT, SAMPLE_RIGS, action_keys, installed,
-                     write_cmu_original_bvh)
+from helpers import (CMU_ORIGINAL, MOCAP, ROOT, SAMPLE_RIG_INFO, SAMPLE_RIGS, action_keys,
+                     installed, write_cmu_original_bvh)
 
 anim_io = installed("blender.anim_io")
 markers = installed("blender.markers")
 
 BATCH = os.path.join(ROOT, "scripts", "batch_retime.py")
-with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as _fh:
-    KNOWN = json.load(_fh)
 BVH = os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_normal_001.bvh")
 needs_mocap = pytest.mark.skipif(not os.path.isfile(BVH), reason=f"shared mocap not found at {MOCAP}")
 FIELDS = {"input", "ok", "error", "armature", "source_action", "action", "fps", "contacts",
@@ -65,7 +63,7 @@ def load_object(path, name):
 
 def test_sample_rig_batch_keeps_source_and_adds_periodic_action(empty_scene, tmp_path):
     name = "mixamo_walk.blend"
-    info = KNOWN[name]
+    info = SAMPLE_RIG_INFO[name]
     code, report, out = run_batch(tmp_path, os.path.join(SAMPLE_RIGS, name),
                                   "--output-dir", tmp_path / "out")
     assert code == 0, out
@@ -107,7 +105,7 @@ def test_sample_rig_batch_keeps_source_and_adds_periodic_action(empty_scene, tmp
 
 def test_existing_markers_are_used_unless_detect(empty_scene, tmp_path):
     name = "metarig_walk.blend"
-    info = KNOWN[name]
+    info = SAMPLE_RIG_INFO[name]
     bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLE_RIGS, name), load_ui=False)
     marked = info["contacts"][1:]                            # not what detection finds
     markers.set_contacts(bpy.data.actions[info["action"]], marked)
@@ -131,7 +129,7 @@ def test_existing_markers_are_used_unless_detect(empty_scene, tmp_path):
 
 def test_contacts_bpm_loop_in_place(empty_scene, tmp_path):
     name = "dance_step.blend"
-    info = KNOWN[name]
+    info = SAMPLE_RIG_INFO[name]
     given = info["contacts"]
     code, report, out = run_batch(
         tmp_path, os.path.join(SAMPLE_RIGS, name), "--output-dir", tmp_path / "out",

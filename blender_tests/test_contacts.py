@@ -1,7 +1,6 @@
 """Contacts of both feet on the sample rigs with the installed extension: left-foot strikes,
 confidence, contacts at the clip's edges, in-place and treadmill versions of a walk, the
 L markers and their confidences, and the pure scoring of detections against labelled strikes."""
-import json
 import os
 import types
 
@@ -9,7 +8,7 @@ import bpy
 import numpy as np
 import pytest
 
-from helpers import ROOT, SAMPLE_RIGS, RecordingLayout, installed
+from helpers import ROOT, SAMPLE_RIG_INFO, RecordingLayout, installed, open_sample_rig
 
 anim_io = installed("blender.anim_io")
 markers = installed("blender.markers")
@@ -18,17 +17,7 @@ contacts = installed("core.contacts")
 scoring = installed("core.contact_scoring")
 motion_core = installed("core.motion")
 
-with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as _fh:
-    KNOWN = json.load(_fh)
-WALKS = sorted(n for n, info in KNOWN.items() if info["kind"] == "walk")
-
-
-def open_rig(name):
-    bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLE_RIGS, name), load_ui=False)
-    info = KNOWN[name]
-    obj = bpy.data.objects[info["armature"]]
-    bpy.context.view_layer.objects.active = obj
-    return obj, obj.animation_data.action, info
+WALKS = sorted(n for n, info in SAMPLE_RIG_INFO.items() if info["kind"] == "walk")
 
 
 def leg_points(obj, action, side):
@@ -43,7 +32,7 @@ def leg_points(obj, action, side):
 
 @pytest.mark.parametrize("name", WALKS)
 def test_left_strikes_of_the_walks_lie_halfway_between_the_right_ones(name):
-    obj, action, info = open_rig(name)
+    obj, action, info = open_sample_rig(name)
     found = pipeline.detect_feet(obj, action)
     right, left = found["R"].frames, found["L"].frames
     known = np.array(info["contacts"], dtype=float)
@@ -58,15 +47,15 @@ def test_left_strikes_of_the_walks_lie_halfway_between_the_right_ones(name):
 
 
 def test_a_planted_left_foot_has_no_contacts():
-    obj, action, info = open_rig("dance_step.blend")    # the left foot never leaves the floor
+    obj, action, info = open_sample_rig("dance_step.blend")  # the left foot stays planted
     found = pipeline.detect_feet(obj, action)
     assert len(found["L"].frames) == 0
     assert np.abs(found["R"].frames - np.array(info["contacts"])).max() <= 1
 
 
-@pytest.mark.parametrize("name", sorted(KNOWN))
+@pytest.mark.parametrize("name", sorted(SAMPLE_RIG_INFO))
 def test_confidence_is_one_per_contact_in_range(name):
-    obj, action, _ = open_rig(name)
+    obj, action, _ = open_sample_rig(name)
     for side, c in pipeline.detect_feet(obj, action).items():
         assert c.confidence.shape == c.frames.shape
         assert np.all((c.confidence >= 0.0) & (c.confidence <= 1.0)), (side, c.confidence)
@@ -76,7 +65,7 @@ def test_confidence_is_one_per_contact_in_range(name):
 
 @pytest.mark.parametrize("lead", [2, 3, 5])
 def test_a_strike_near_the_clip_start_or_end_is_found(lead):
-    obj, action, info = open_rig("unreal_walk.blend")
+    obj, action, info = open_sample_rig("unreal_walk.blend")
     foot, toe, _, leg, fps, first = leg_points(obj, action, "R")
     up = pipeline.armature_up(obj)
     known = np.array(info["contacts"]) - first
@@ -92,7 +81,7 @@ def test_a_strike_near_the_clip_start_or_end_is_found(lead):
 
 @pytest.mark.parametrize("name", WALKS)
 def test_in_place_and_treadmill_walks_keep_their_strikes(name):
-    obj, action, info = open_rig(name)
+    obj, action, info = open_sample_rig(name)
     up = pipeline.armature_up(obj)
     known = np.array(info["contacts"])
     for side in ("R", "L"):
@@ -111,7 +100,7 @@ def test_in_place_and_treadmill_walks_keep_their_strikes(name):
 
 
 def test_left_markers_are_written_with_confidence_and_cleared():
-    obj, action, _ = open_rig("metarig_walk.blend")
+    obj, action, _ = open_sample_rig("metarig_walk.blend")
     assert bpy.ops.deftnet.detect_contacts() == {'FINISHED'}
     found = pipeline.detect_feet(obj, action)
     left = markers.get_contacts(action, "L")
@@ -135,7 +124,7 @@ def test_left_markers_are_written_with_confidence_and_cleared():
 
 
 def test_panel_lists_both_feet_with_confidence():
-    obj, action, _ = open_rig("mixamo_walk.blend")
+    obj, action, _ = open_sample_rig("mixamo_walk.blend")
     assert bpy.ops.deftnet.detect_contacts() == {'FINISHED'}
     markers.set_contacts(action, list(markers.get_contacts(action, "R")) + [5])   # by hand
     action["deftnet_confidence_L"] = {str(f): 0.2 for f in markers.get_contacts(action, "L")}

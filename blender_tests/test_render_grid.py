@@ -1,5 +1,7 @@
-"""Comparison grids: a skeleton in every cell (pixel coverage per cell), labels, the scene
-left as it was, clear errors, and the headless script."""
+"""Comparison grids on the committed sample rigs: a skeleton in every cell (pixel coverage
+per cell), labels, the scene left as it was, clear errors, and the headless script (on a
+.blend and on a BVH written from one)."""
+import json
 import os
 import subprocess
 import sys
@@ -8,22 +10,33 @@ import bpy
 import numpy as np
 import pytest
 
-from ghost_fixtures import WALK, load_walk, models_shipped, predictor as make_predictor
-from helpers import ROOT, installed
+from ghost_fixtures import models_shipped, predictor as make_predictor
+from helpers import ROOT, SAMPLE_RIG_INFO, SAMPLE_RIGS, installed, open_sample_rig
 
 render = installed("blender.render")
 ghosts = installed("blender.ghosts")
-
-pytestmark = pytest.mark.skipif(not os.path.isfile(WALK), reason="shared mocap not found")
+WALK = os.path.join(SAMPLE_RIGS, "metarig_walk.blend")      # 194 frames at 24 fps: DeFT fits
+DANCE = os.path.join(SAMPLE_RIGS, "dance_step.blend")       # Bandai-Namco bone names
 
 
 @pytest.fixture
-def walker(empty_scene):
+def walker():
+    arm = open_sample_rig("metarig_walk.blend")[0]
     ghosts.invalidate()
     make_predictor()
-    arm = load_walk()
     yield arm
     ghosts.set_predictor(None)
+
+
+@pytest.fixture
+def dance_bvh(tmp_path):
+    """The dance sample rig's action written as a BVH by Blender's exporter."""
+    obj, _, info = open_sample_rig("dance_step.blend")
+    path = str(tmp_path / "dance_step.bvh")
+    assert bpy.ops.export_anim.bvh(filepath=path, frame_start=info["frame_range"][0],
+                                   frame_end=info["frame_range"][1]) == {'FINISHED'}
+    bpy.ops.wm.read_homefile(use_empty=True)
+    return path
 
 
 def snapshot():
@@ -124,12 +137,20 @@ def _script(*args):
                           capture_output=True, text=True, env=env, timeout=300)
 
 
-def test_script_renders_bvh_and_fails_cleanly(tmp_path):
+def test_script_renders_blend_and_bvh_and_fails_cleanly(tmp_path, dance_bvh):
     out = tmp_path / "grid.png"
     proc = _script(WALK, "--output", str(out), "--rows", "original,retimed",
                    "--frames", "40,50,60", "--layout", str(tmp_path / "grid.json"))
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert out.is_file() and (tmp_path / "grid.json").is_file()
+    layout = json.loads((tmp_path / "grid.json").read_text())
+    assert layout["rows"] == ["original", "retimed"] and layout["frames"] == [40, 50, 60]
+    assert layout["start"] is None and len(layout["cells"]) == 6
+    img = bpy.data.images.load(str(out))
+    try:
+        assert list(img.size) == layout["size"]
+    finally:
+        bpy.data.images.remove(img)
+    assert all(0 <= c["box"][0] < c["box"][2] <= layout["size"][0] for c in layout["cells"])
     proc = _script(WALK, "--output", str(tmp_path / "missing" / "g.png"))
     assert proc.returncode == 2 and "the folder of --output does not exist" in proc.stderr
     proc = _script(str(tmp_path / "nothing.bvh"), "--output", str(out))
@@ -137,10 +158,10 @@ def test_script_renders_bvh_and_fails_cleanly(tmp_path):
     proc = _script(WALK, "--output", str(out), "--rows", "nonsense")
     assert proc.returncode == 2 and "unknown row" in proc.stderr
     presets = os.path.join(ROOT, "deftnet_addon", "presets")
-    proc = _script(WALK, "--output", str(out), "--mapping", os.path.join(presets, "smpl.json"))
+    proc = _script(DANCE, "--output", str(out), "--mapping", os.path.join(presets, "smpl.json"))
     assert proc.returncode == 1 and "does not have: hips ('Pelvis')" in proc.stderr
     out.unlink()
-    proc = _script(WALK, "--output", str(out), "--frames", "40,50",
+    proc = _script(dance_bvh, "--output", str(out), "--frames", "40,50",
                    "--mapping", os.path.join(presets, "bandai_namco.json"))
     assert proc.returncode == 0 and out.is_file(), proc.stdout + proc.stderr
     if not models_shipped():
@@ -149,20 +170,12 @@ def test_script_renders_bvh_and_fails_cleanly(tmp_path):
         assert "model file missing" in proc.stderr or "onnxruntime is not available" in proc.stderr
 
 
-RIGS = ("metarig_walk.blend", "mixamo_walk.blend", "unreal_walk.blend", "dance_step.blend")
-
-
-@pytest.mark.parametrize("rig", RIGS)
+@pytest.mark.parametrize("rig", sorted(SAMPLE_RIG_INFO))
 def test_sample_rigs_show_ghosts_and_render(rig, tmp_path):
-    import json
-    from helpers import SAMPLE_RIGS, activate
-    info = json.load(open(os.path.join(SAMPLE_RIGS, "contacts.json")))[rig]
-    bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLE_RIGS, rig))
+    arm, _, info = open_sample_rig(rig)
     ghosts.invalidate()
     make_predictor()
     try:
-        arm = bpy.data.objects[info["armature"]]
-        activate(arm)
         scene = bpy.context.scene
         scene.frame_set(info["frame_range"][1] - 30)
         assert bpy.ops.deftnet.show_ghosts() == {'FINISHED'}

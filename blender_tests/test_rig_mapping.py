@@ -9,7 +9,7 @@ import bpy
 import numpy as np
 import pytest
 
-from helpers import MOCAP, ROOT, SAMPLE_RIGS, activate, installed
+from helpers import MOCAP, ROOT, SAMPLE_RIGS, activate, installed, open_sample_rig
 
 sys.path.insert(0, os.path.join(ROOT, "scripts"))
 import rig_zoo  # noqa: E402
@@ -192,19 +192,11 @@ def test_auto_map_refuses_a_quadruped_in_one_line(empty_scene):
         bpy.ops.deftnet.auto_map()
 
 
-def _open(name):
-    bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLE_RIGS, name), load_ui=False)
-    with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as fh:
-        obj = bpy.data.objects[json.load(fh)[name]["armature"]]
-    activate(obj)
-    return obj
-
-
 @pytest.mark.parametrize("name", sorted(f for f in os.listdir(SAMPLE_RIGS) if f.endswith(".blend")))
 def test_sample_rigs_map_high(name):
     """High confidence, and the exact-name profiles' joints, except that the chest is always
     the bone the clavicles hang from (those profiles took Mixamo's Spine1 by a tie)."""
-    obj = _open(name)
+    obj = open_sample_rig(name)[0]
     found = pipeline.auto_mapping(obj)
     assert found.overall == "high", found.notes
     expected = skeleton.map_bones(obj.data.bones.keys())[1]
@@ -213,7 +205,7 @@ def test_sample_rigs_map_high(name):
 
 
 def test_edited_row_is_what_detection_uses(tmp_path):
-    obj = _open("metarig_walk.blend")
+    obj = open_sample_rig("metarig_walk.blend")[0]
     action = obj.animation_data.action
     assert bpy.ops.deftnet.auto_map() == {'FINISHED'}
     right = pipeline.detect(obj, action)
@@ -225,7 +217,7 @@ def test_edited_row_is_what_detection_uses(tmp_path):
 
 
 def test_save_and_load_mapping_operators(tmp_path):
-    obj = _open("mixamo_walk.blend")
+    obj = open_sample_rig("mixamo_walk.blend")[0]
     path = str(tmp_path / "mixamo_mapping.json")
     assert bpy.ops.deftnet.save_mapping(filepath=path) == {'FINISHED'}
     saved = rig_presets.load_preset(path)[1]

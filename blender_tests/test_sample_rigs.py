@@ -1,14 +1,13 @@
 """The sample rigs end to end with the installed extension: detection against the known
 heel strikes, retiming onto k*P (integer and tempo periods), poses at the contacts, unit and
 continuous rotations, seamless loops, and a source action left bit-for-bit unchanged."""
-import json
 import os
 
 import bpy
 import numpy as np
 import pytest
 
-from helpers import SAMPLE_RIGS, action_keys, installed
+from helpers import SAMPLE_RIG_INFO, SAMPLE_RIGS, action_keys, installed, open_sample_rig
 
 anim_io = installed("blender.anim_io")
 markers = installed("blender.markers")
@@ -17,21 +16,8 @@ core_retime = installed("core.retime")
 motion_mod = installed("core.motion")
 quat = installed("core.quaternions")
 
-with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as _fh:
-    KNOWN = json.load(_fh)
-RIGS = sorted(KNOWN)
+RIGS = sorted(SAMPLE_RIG_INFO)
 POSITION_TOL = 1e-4          # metres; keys are float32
-
-
-def open_rig(name):
-    """Open a sample rig file; returns ``(armature, source action, known entry)``."""
-    bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLE_RIGS, name), load_ui=False)
-    info = KNOWN[name]
-    obj = bpy.data.objects[info["armature"]]
-    action = obj.animation_data.action
-    assert action.name == info["action"]
-    assert anim_io.scene_fps(bpy.context.scene) == info["fps"]
-    return obj, action, info
 
 
 def world_positions(obj, action):
@@ -59,14 +45,14 @@ def snapshot(obj, action):
 
 @pytest.fixture(params=RIGS)
 def rig(request):
-    return open_rig(request.param)
+    return open_sample_rig(request.param)
 
 
 def test_sample_rigs_are_small_and_carry_no_contact_markers():
     assert len(RIGS) >= 4
     for name in RIGS:
         assert os.path.getsize(os.path.join(SAMPLE_RIGS, name)) < 1024 * 1024
-        obj, action, info = open_rig(name)
+        obj, action, info = open_sample_rig(name)
         assert len(markers.get_contacts(action)) == 0       # detection has to find them
         assert info["contacts"] == sorted(info["contacts"]) and len(info["contacts"]) >= 6
         cycles = np.diff(info["contacts"])
@@ -77,7 +63,7 @@ def test_rigs_use_varied_naming_and_rotation_modes():
     skeleton = installed("core.skeleton")
     profiles, modes = set(), set()
     for name in RIGS:
-        obj, _, _ = open_rig(name)
+        obj, _, _ = open_sample_rig(name)
         names = [b.name for b in obj.data.bones]
         profiles.add(skeleton.map_bones(names)[0])        # all 19 canonical joints map
         modes |= {pb.rotation_mode for pb in obj.pose.bones}
