@@ -2,6 +2,7 @@
 (``bpy`` is imported where a helper needs it: the pure-core modules also run without Blender.)"""
 import importlib
 import importlib.util
+import json
 import os
 import re
 import sys
@@ -14,6 +15,8 @@ PKG = "bl_ext.user_default.deftnet" if importlib.util.find_spec("bpy") else "def
 if ROOT not in sys.path:
     sys.path.append(ROOT)
 SAMPLE_RIGS = os.path.join(ROOT, "sample_rigs")
+with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as _fh:
+    SAMPLE_RIG_INFO = json.load(_fh)    # {file: armature, action, fps, frame_range, contacts...}
 MOCAP = os.environ.get("DEFTNET_MOCAP",
                        os.path.join(os.path.dirname(ROOT), "shared", "data", "mocap"))
 
@@ -70,6 +73,19 @@ def activate(obj):
         other.select_set(False)
     obj.select_set(True)
     bpy.context.view_layer.objects.active = obj
+
+
+def open_sample_rig(name):
+    """Open ``sample_rigs/<name>``, its armature the only selected, active object;
+    ``(armature, action, info)``."""
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLE_RIGS, name), load_ui=False)
+    info = SAMPLE_RIG_INFO[name]
+    obj = bpy.data.objects[info["armature"]]
+    activate(obj)
+    action = obj.animation_data.action
+    assert action.name == info["action"]
+    assert installed("blender.anim_io").scene_fps(bpy.context.scene) == info["fps"]
+    return obj, action, info
 
 
 def action_keys(action, obj):
