@@ -78,6 +78,7 @@ def activate(obj):
 def open_sample_rig(name):
     """Open ``sample_rigs/<name>``, its armature the only selected, active object;
     ``(armature, action, info)``."""
+    import bpy
     bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLE_RIGS, name), load_ui=False)
     info = SAMPLE_RIG_INFO[name]
     obj = bpy.data.objects[info["armature"]]
