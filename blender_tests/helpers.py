@@ -1,7 +1,9 @@
 """Shared helpers of the test suite: the installed package, data locations, scene set-up."""
 import importlib
+import json
 import os
 import re
+import types
 
 import bpy
 import numpy as np
@@ -35,6 +37,23 @@ def write_cmu_original_bvh(source, path):
     return path
 
 
+with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as _fh:
+    SAMPLE_KNOWN = json.load(_fh)          # the sample rigs' armature, action, fps, contacts
+
+
+def open_sample_rig(name):
+    """Open sample rig file ``name`` (its armature active); returns ``(armature, source action,
+    known entry of contacts.json)``."""
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLE_RIGS, name), load_ui=False)
+    info = SAMPLE_KNOWN[name]
+    obj = bpy.data.objects[info["armature"]]
+    bpy.context.view_layer.objects.active = obj
+    action = obj.animation_data.action
+    assert action.name == info["action"]
+    assert installed("blender.anim_io").scene_fps(bpy.context.scene) == info["fps"]
+    return obj, action, info
+
+
 def installed(name=""):
     """A module of the installed extension, e.g. ``installed("core.retime")``."""
     return importlib.import_module(f"{PKG}.{name}" if name else PKG)
@@ -66,19 +85,25 @@ def action_keys(action, obj):
 
 
 class RecordingLayout:
-    """Records what a panel or list draws (enough of UILayout for our panels)."""
+    """Records what a panel or list draws (enough of UILayout for our panels). Child layouts
+    inherit the property split and decorate flags as Blender's do; a property drawn split
+    with its decorator column left on (Blender's default) fails the draw."""
 
-    def __init__(self, log):
+    def __init__(self, log, split=False, decorate=True):
         self.log = log
-        self.use_property_split = False
+        self.use_property_split = split
+        self.use_property_decorate = decorate
+        self.active = self.enabled = True
 
     def _child(self, *args, **kwargs):
-        return RecordingLayout(self.log)
+        return RecordingLayout(self.log, self.use_property_split, self.use_property_decorate)
 
     row = column = box = split = _child
 
     def prop(self, data, name, **kwargs):
         assert hasattr(data, name), name
+        assert not (self.use_property_split and self.use_property_decorate), \
+            f"{name} drawn with property split but use_property_decorate left on"
         self.log.append(("prop", name))
 
     def prop_search(self, data, name, search_data, search_name, **kwargs):
@@ -91,12 +116,37 @@ class RecordingLayout:
     def operator(self, idname, **kwargs):
         module, name = idname.split(".")
         assert hasattr(getattr(bpy.ops, module), name), idname
-        self.log.append(("operator", idname, kwargs.get("icon")))
+        self.log.append(("operator", idname, kwargs.get("icon"), kwargs.get("text")))
         return type("Props", (), {})()
 
     def template_list(self, list_type, list_id, data, name, active_data, active_name, **kwargs):
         assert hasattr(bpy.types, list_type) and hasattr(active_data, active_name), list_type
         self.log.append(("list", list_type))
+
+
+def draw_panel(idname, context=None, part="draw"):
+    """What registered panel ``idname`` draws (``part`` 'draw' or 'draw_header') as
+    :class:`RecordingLayout` records it; ``[]`` for a panel without that part."""
+    cls = getattr(bpy.types, idname)
+    log = []
+    method = getattr(cls, part, None)
+    if method is not None:
+        method(types.SimpleNamespace(layout=RecordingLayout(log)), context or bpy.context)
+    return log
+
+
+def panel_tree(category):
+    """``{panel idname: [sub-panel idnames]}`` of the registered sidebar panels of tab
+    ``category`` (top-level panels and every sub-panel as keys)."""
+    panels = [cls for cls in bpy.types.Panel.__subclasses__()
+              if getattr(cls, "bl_category", None) == category
+              and getattr(bpy.types, cls.__name__, None) is cls]          # registered now
+    tree = {cls.__name__: [] for cls in panels}
+    for cls in panels:
+        parent = getattr(cls, "bl_parent_id", "")
+        if parent:
+            tree.setdefault(parent, []).append(cls.__name__)
+    return tree
 
 
 def load_script(name):

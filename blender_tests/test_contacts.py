@@ -1,7 +1,6 @@
 """Contacts of both feet on the sample rigs with the installed extension: left-foot strikes,
 confidence, contacts at the clip's edges, in-place and treadmill versions of a walk, the
 L markers and their confidences, and the pure scoring of detections against labelled strikes."""
-import json
 import os
 import types
 
@@ -9,7 +8,8 @@ import bpy
 import numpy as np
 import pytest
 
-from helpers import ROOT, SAMPLE_RIGS, RecordingLayout, installed
+from helpers import ROOT, RecordingLayout, installed
+from helpers import SAMPLE_KNOWN as KNOWN, open_sample_rig as open_rig
 
 anim_io = installed("blender.anim_io")
 markers = installed("blender.markers")
@@ -18,17 +18,7 @@ contacts = installed("core.contacts")
 scoring = installed("core.contact_scoring")
 motion_core = installed("core.motion")
 
-with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as _fh:
-    KNOWN = json.load(_fh)
 WALKS = sorted(n for n, info in KNOWN.items() if info["kind"] == "walk")
-
-
-def open_rig(name):
-    bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLE_RIGS, name), load_ui=False)
-    info = KNOWN[name]
-    obj = bpy.data.objects[info["armature"]]
-    bpy.context.view_layer.objects.active = obj
-    return obj, obj.animation_data.action, info
 
 
 def leg_points(obj, action, side):

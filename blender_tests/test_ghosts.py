@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ghost_fixtures import WALK, load_walk, predictor as make_predictor
-from helpers import PKG, RecordingLayout, activate, installed
+from helpers import PKG, activate, draw_panel, installed
 
 ghosts = installed("blender.ghosts")
 preview = installed("core.preview")
@@ -291,10 +291,8 @@ def test_panel_draws_controls_and_error_readout(walker):
     scene = bpy.context.scene
     scene.frame_set(120)
     show(arm)
-    log = []
-    readout = staticmethod(bpy.types.DEFTNET_PT_ghosts._draw_readout)
-    panel = type("P", (), {"layout": RecordingLayout(log), "_draw_readout": readout})()
-    bpy.types.DEFTNET_PT_ghosts.draw(panel, bpy.context)
+    log = [entry for part in ("DEFTNET_PT_ghosts", "DEFTNET_PT_ghosts_display",
+                              "DEFTNET_PT_ghosts_accuracy") for entry in draw_panel(part)]
     ops = {x[1] for x in log if x[0] == "operator"}
     assert {"deftnet.show_ghosts", "deftnet.clear_ghosts", "deftnet.bake_predictions"} <= ops
     props = {x[1] for x in log if x[0] == "prop"}

@@ -1,18 +1,19 @@
-"""The panel's operators on real armatures: contacts, detection, retiming, bad input."""
-import os
+"""The panel's operators on the committed sample rigs: contacts, detection, retiming, poll
+messages, the retime settings declared once, list-row helpers, bad input."""
+import types
 
 import bpy
 import numpy as np
 import pytest
 
-from helpers import MOCAP, action_keys, activate, import_bvh, installed
+from helpers import SAMPLE_KNOWN, action_keys, activate, installed, open_sample_rig
 
 markers = installed("blender.markers")
 anim_io = installed("blender.anim_io")
 pipeline = installed("blender.pipeline")
+properties = installed("blender.properties")
 
-BVH = os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_normal_001.bvh")
-needs_mocap = pytest.mark.skipif(not os.path.isfile(BVH), reason=f"shared mocap not found at {MOCAP}")
+WALK = "metarig_walk.blend"                 # 194 frames at 24 fps, seven right heel strikes
 DATA_CHANGING = ["mark_contact", "remove_contact", "clear_contacts", "detect_contacts", "retime",
                  "show_ghosts", "clear_ghosts", "auto_map", "load_mapping"]
 NEED_ARMATURE = [name for name in DATA_CHANGING if name != "clear_ghosts"]
@@ -25,8 +26,8 @@ def _fails(operator, match, **kwargs):
 
 
 @pytest.fixture
-def walker(empty_scene):
-    obj = import_bvh(BVH)
+def walker():
+    obj, _, _ = open_sample_rig(WALK)
     activate(obj)
     return obj
 
@@ -43,7 +44,6 @@ def test_no_armature_gives_a_clear_message(empty_scene, name):
         getattr(bpy.ops.deftnet, name)()
 
 
-@needs_mocap
 def test_mark_remove_clear_contacts(walker):
     action = walker.animation_data.action
     scene = bpy.context.scene
@@ -57,7 +57,7 @@ def test_mark_remove_clear_contacts(walker):
     assert bpy.ops.deftnet.mark_contact() == {'CANCELLED'}          # already a contact
     assert bpy.ops.deftnet.remove_contact() == {'FINISHED'}
     assert list(markers.get_contacts(action)) == [12, 70]
-    _fails(bpy.ops.deftnet.remove_contact, "no contact at frame 13", frame=13)
+    _fails(bpy.ops.deftnet.remove_contact, "Error: No contact at frame 13", frame=13)
     scene.frame_set(5000)
     _fails(bpy.ops.deftnet.mark_contact, "outside the action")
     other = action.pose_markers.new("pose_library_pose")
@@ -67,13 +67,12 @@ def test_mark_remove_clear_contacts(walker):
     assert [m.name for m in action.pose_markers] == ["pose_library_pose"]
 
 
-@needs_mocap
 def test_detect_then_retime_leaves_the_source_untouched(walker):
     source = walker.animation_data.action
     before = action_keys(source, walker)
     assert bpy.ops.deftnet.detect_contacts() == {'FINISHED'}
     detected = markers.get_contacts(source)
-    assert len(detected) >= 5
+    assert len(detected) == len(SAMPLE_KNOWN[WALK]["contacts"])
     after_detect = action_keys(source, walker)
     assert after_detect == before                                   # markers only
     assert bpy.ops.deftnet.retime(period_mode='FRAMES', period=32) == {'FINISHED'}
@@ -85,7 +84,6 @@ def test_detect_then_retime_leaves_the_source_untouched(walker):
     assert new.frame_range[:] == pytest.approx((out[0], out[-1]))
 
 
-@needs_mocap
 def test_retime_bad_input_changes_nothing(walker):
     source = walker.animation_data.action
     actions_before = set(bpy.data.actions)
@@ -103,7 +101,6 @@ def test_retime_bad_input_changes_nothing(walker):
     assert walker.animation_data.action == source
 
 
-@needs_mocap
 def test_unknown_mapped_bone_is_reported(walker):
     pipeline.store_mapping(walker, {"ankle_r": "no_such_bone"})   # the other rows left empty
     _fails(bpy.ops.deftnet.detect_contacts, "'no_such_bone' not found")
@@ -131,10 +128,9 @@ def test_no_action_is_reported(empty_scene):
     bpy.context.scene.collection.objects.link(obj)
     activate(obj)
     for name in ("mark_contact", "detect_contacts", "retime", "clear_contacts"):
-        _fails(getattr(bpy.ops.deftnet, name), "has no active action")
+        _fails(getattr(bpy.ops.deftnet, name), "Armature 'Still' has no active action")
 
 
-@needs_mocap
 def test_contacts_survive_save_and_reload(walker, tmp_path):
     assert bpy.ops.deftnet.detect_contacts() == {'FINISHED'}
     name = walker.animation_data.action.name
@@ -143,3 +139,63 @@ def test_contacts_survive_save_and_reload(walker, tmp_path):
     bpy.ops.wm.save_as_mainfile(filepath=path)
     bpy.ops.wm.open_mainfile(filepath=path)
     assert list(markers.get_contacts(bpy.data.actions[name])) == expected
+
+
+def test_retime_settings_are_declared_once(empty_scene):
+    scene_props = empty_scene.deftnet.bl_rna.properties
+    op_props = bpy.ops.deftnet.retime.get_rna_type().properties
+    names = list(properties.RetimeSettings.__annotations__)
+    assert names == ["period_mode", "period", "bpm", "beats_per_cycle", "in_place", "loop"]
+    for name in names:
+        a, b = scene_props[name], op_props[name]
+        assert (a.name, a.description, a.default) == (b.name, b.description, b.default), name
+    assert {p.identifier for p in op_props} - {"rna_type"} == set(names)
+
+
+def test_retime_invoke_takes_the_scene_settings_unless_given(walker):
+    settings = bpy.context.scene.deftnet
+    settings.period_mode, settings.period, settings.loop = 'FRAMES', 28.0, True
+    given = {"period": 26.0}
+    # background Blender runs no invoke without a window: call it as the panel's button does
+    op = types.SimpleNamespace(
+        properties=types.SimpleNamespace(is_property_set=lambda name: name in given),
+        execute=lambda context: {'FINISHED'}, **given)
+    assert bpy.types.DEFTNET_OT_retime.invoke(op, bpy.context, None) == {'FINISHED'}
+    assert (op.period_mode, op.period, op.loop, op.bpm) == ('FRAMES', 26.0, True, settings.bpm)
+    source = walker.animation_data.action
+    markers.set_contacts(source, [20, 50, 80, 110])
+    assert bpy.ops.deftnet.retime(**settings.retime_settings()) == {'FINISHED'}
+    assert list(np.diff(markers.get_contacts(walker.animation_data.action))) == [28] * 3
+    assert settings.period == 28.0                      # the scene's settings stay as they were
+
+
+def test_row_helpers_are_internal():
+    for name in ("jump_to_contact", "remove_contact"):
+        assert 'INTERNAL' in getattr(bpy.types, f"DEFTNET_OT_{name}").bl_options
+    for name in ("mark_contact", "detect_contacts", "retime", "clear_contacts"):
+        assert 'INTERNAL' not in getattr(bpy.types, f"DEFTNET_OT_{name}").bl_options
+
+
+def test_remove_contact_takes_any_frame_and_defaults_to_the_playhead(walker):
+    action = walker.animation_data.action
+    markers.set_contacts(action, [-5, 0, 40])              # negative frames are frames
+    bpy.context.scene.frame_set(40)
+    assert bpy.ops.deftnet.remove_contact(frame=-5) == {'FINISHED'}
+    assert list(markers.get_contacts(action)) == [0, 40]
+    assert bpy.ops.deftnet.remove_contact() == {'FINISHED'}       # not remembered: frame 40
+    assert list(markers.get_contacts(action)) == [0]
+
+
+def test_jump_to_contact_moves_the_playhead(walker):
+    assert bpy.ops.deftnet.jump_to_contact(frame=37) == {'FINISHED'}
+    assert bpy.context.scene.frame_current == 37
+
+
+def test_edit_mode_is_refused_in_poll(walker):
+    bpy.ops.object.mode_set(mode='EDIT')
+    try:
+        for name in ("detect_contacts", "mark_contact", "auto_map", "retime"):
+            _fails(getattr(bpy.ops.deftnet, name), "Leave Edit Mode first")
+    finally:
+        bpy.ops.object.mode_set(mode='OBJECT')
+    assert bpy.ops.deftnet.detect_contacts() == {'FINISHED'}

@@ -1,7 +1,6 @@
 """The sample rigs end to end with the installed extension: detection against the known
 heel strikes, retiming onto k*P (integer and tempo periods), poses at the contacts, unit and
 continuous rotations, seamless loops, and a source action left bit-for-bit unchanged."""
-import json
 import os
 
 import bpy
@@ -9,6 +8,7 @@ import numpy as np
 import pytest
 
 from helpers import SAMPLE_RIGS, action_keys, installed
+from helpers import SAMPLE_KNOWN as KNOWN, open_sample_rig as open_rig
 
 anim_io = installed("blender.anim_io")
 markers = installed("blender.markers")
@@ -17,21 +17,8 @@ core_retime = installed("core.retime")
 motion_mod = installed("core.motion")
 quat = installed("core.quaternions")
 
-with open(os.path.join(SAMPLE_RIGS, "contacts.json")) as _fh:
-    KNOWN = json.load(_fh)
 RIGS = sorted(KNOWN)
 POSITION_TOL = 1e-4          # metres; keys are float32
-
-
-def open_rig(name):
-    """Open a sample rig file; returns ``(armature, source action, known entry)``."""
-    bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLE_RIGS, name), load_ui=False)
-    info = KNOWN[name]
-    obj = bpy.data.objects[info["armature"]]
-    action = obj.animation_data.action
-    assert action.name == info["action"]
-    assert anim_io.scene_fps(bpy.context.scene) == info["fps"]
-    return obj, action, info
 
 
 def world_positions(obj, action):

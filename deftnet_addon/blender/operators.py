@@ -8,41 +8,72 @@ import numpy as np
 from ..core import rig_presets
 from ..core.contacts import DOUBTFUL_BELOW, ContactError
 from ..core.errors import DeftNetError
-from . import anim_io, ghosts, markers, pipeline, render
-from .properties import PERIOD_MODE_ITEMS
+from . import anim_io, ghosts, markers, nla_time, pipeline, render
+from .properties import RetimeSettings
 
 FOOT_ITEMS = (('R', "Right", "Right foot"), ('L', "Left", "Left foot"))
 
+
+def _sentence(message: str) -> str:
+    """``message`` as a report: its first letter capitalised."""
+    return message[:1].upper() + message[1:]
+
+
 class _ArmatureOperator:
-    """Shared poll and error reporting: subclasses implement ``run(context, obj)``."""
+    """Shared poll and error reporting: subclasses implement ``run(context, *targets)``, the
+    targets being the active armature (:meth:`targets`)."""
 
     @classmethod
     def poll(cls, context):
-        obj = context.active_object
+        problem = cls.problem(context.active_object)
+        if problem is not None:
+            cls.poll_message_set(problem)
+        return problem is None
+
+    @staticmethod
+    def problem(obj):
+        """Why the operator cannot run on ``obj`` (None when it can)."""
         if obj is None or obj.type != 'ARMATURE':
-            cls.poll_message_set("Select an armature first")
-            return False
-        return True
+            return "Select an armature first"
+        if obj.mode == 'EDIT':
+            return "Leave Edit Mode first (the bones are being edited)"
+        return None
+
+    def targets(self, context):
+        """The arguments of ``run`` after the context."""
+        return (context.active_object,)
 
     def execute(self, context):
         try:
-            return self.run(context, context.active_object)
+            return self.run(context, *self.targets(context))
         except DeftNetError as err:
-            self.report({'ERROR'}, str(err))
+            self.report({'ERROR'}, _sentence(str(err)))
             return {'CANCELLED'}
 
 
 class _ArmatureActionOperator(_ArmatureOperator):
-    """Like :class:`_ArmatureOperator` for an armature's active action:
-    ``run(context, obj, action)``."""
+    """Like :class:`_ArmatureOperator` for an armature with an active action (the tweaked
+    strip's action in NLA tweak mode): ``run(context, obj, action)``."""
 
-    def execute(self, context):
-        try:
-            obj, action = anim_io.armature_action(context.active_object)
-            return self.run(context, obj, action)
-        except DeftNetError as err:
-            self.report({'ERROR'}, str(err))
-            return {'CANCELLED'}
+    @staticmethod
+    def problem(obj):
+        problem = _ArmatureOperator.problem(obj)
+        if problem is None:
+            try:
+                anim_io.armature_action(obj)
+            except anim_io.AnimIOError as err:
+                return _sentence(str(err))
+        return problem
+
+    def targets(self, context):
+        return anim_io.armature_action(context.active_object)
+
+
+def _at_frame(obj, frame: int) -> str:
+    """"frame F" of the action, with the scene frame beside it when the NLA maps them."""
+    if not nla_time.is_tweaking(obj):
+        return f"frame {frame}"
+    return f"action frame {frame} (scene frame {nla_time.action_to_scene_frame(obj, frame):g})"
 
 
 class DEFTNET_OT_auto_map(_ArmatureOperator, bpy.types.Operator):
@@ -102,51 +133,57 @@ class DEFTNET_OT_save_mapping(_MappingFileOperator, bpy.types.Operator):
         return {'FINISHED'}
 
 
-class DEFTNET_OT_mark_contact(_ArmatureActionOperator, bpy.types.Operator):
+class _ContactsOperator(_ArmatureActionOperator):
+    """Edits the contact markers of the active action (in its frames): undoable."""
+    bl_options = {'REGISTER', 'UNDO'}
+
+
+class DEFTNET_OT_mark_contact(_ContactsOperator, bpy.types.Operator):
     """Mark the current frame as a right-foot contact (heel strike)"""
     bl_idname = "deftnet.mark_contact"
     bl_label = "Mark Contact"
-    bl_options = {'REGISTER', 'UNDO'}
 
     def run(self, context, obj, action):
-        frame = context.scene.frame_current
+        frame = nla_time.nearest_action_frame(obj, context.scene.frame_current)
         first, last = anim_io.action_frame_range(action)
         if not first <= frame <= last:
-            raise ContactError(f"frame {frame} is outside the action's frames {first}-{last}")
+            raise ContactError(f"{_at_frame(obj, frame)} is outside the action's frames "
+                               f"{first}-{last}")
         existing = markers.get_contacts(action)
         if frame in existing:
-            self.report({'WARNING'}, f"frame {frame} is already a contact")
+            self.report({'WARNING'}, _sentence(f"{_at_frame(obj, frame)} is already a contact"))
             return {'CANCELLED'}
         markers.set_contacts(action, list(existing) + [frame])
-        self.report({'INFO'}, f"contact marked at frame {frame}")
+        self.report({'INFO'}, f"Contact marked at {_at_frame(obj, frame)}")
         return {'FINISHED'}
 
 
-class DEFTNET_OT_remove_contact(_ArmatureActionOperator, bpy.types.Operator):
-    """Remove the contact of one foot at a frame (default: the current frame)"""
+class DEFTNET_OT_remove_contact(_ContactsOperator, bpy.types.Operator):
+    """Remove the contact of one foot at a frame of the action (default: the current frame)"""
     bl_idname = "deftnet.remove_contact"
     bl_label = "Remove Contact"
-    bl_options = {'REGISTER', 'UNDO'}
+    bl_options = {'REGISTER', 'UNDO', 'INTERNAL'}      # the contact lists' row button
 
-    frame: bpy.props.IntProperty(name="Frame", default=-1,
-                                 description="Contact frame to remove; -1 for the current frame")
+    frame: bpy.props.IntProperty(name="Frame", options={'SKIP_SAVE'},
+                                 description="Contact frame of the action to remove "
+                                             "(not set: the current frame)")
     side: bpy.props.EnumProperty(name="Foot", items=FOOT_ITEMS, default='R')
 
     def run(self, context, obj, action):
-        frame = context.scene.frame_current if self.frame < 0 else self.frame
+        frame = self.frame if self.properties.is_property_set("frame") else \
+            nla_time.nearest_action_frame(obj, context.scene.frame_current)
         existing = list(markers.get_contacts(action, self.side))
         if frame not in existing:
-            raise ContactError(f"no contact at frame {frame}")
+            raise ContactError(f"no contact at {_at_frame(obj, frame)}")
         existing.remove(frame)
         markers.set_contacts(action, existing, self.side)
         return {'FINISHED'}
 
 
-class DEFTNET_OT_clear_contacts(_ArmatureActionOperator, bpy.types.Operator):
+class DEFTNET_OT_clear_contacts(_ContactsOperator, bpy.types.Operator):
     """Remove every foot contact (right and left) of the active action"""
     bl_idname = "deftnet.clear_contacts"
     bl_label = "Clear Contacts"
-    bl_options = {'REGISTER', 'UNDO'}
 
     def run(self, context, obj, action):
         for side in markers.PREFIXES:
@@ -154,11 +191,10 @@ class DEFTNET_OT_clear_contacts(_ArmatureActionOperator, bpy.types.Operator):
         return {'FINISHED'}
 
 
-class DEFTNET_OT_detect_contacts(_ArmatureActionOperator, bpy.types.Operator):
+class DEFTNET_OT_detect_contacts(_ContactsOperator, bpy.types.Operator):
     """Detect the heel strikes of both feet from their trajectories and mark them"""
     bl_idname = "deftnet.detect_contacts"
     bl_label = "Detect Contacts"
-    bl_options = {'REGISTER', 'UNDO'}
 
     def run(self, context, obj, action):
         wm = context.window_manager
@@ -181,34 +217,28 @@ class DEFTNET_OT_detect_contacts(_ArmatureActionOperator, bpy.types.Operator):
 
 
 class DEFTNET_OT_jump_to_contact(_ArmatureActionOperator, bpy.types.Operator):
-    """Set the current frame to a contact"""
+    """Move the playhead to a contact (to where the NLA plays that frame of the action)"""
     bl_idname = "deftnet.jump_to_contact"
     bl_label = "Jump to Contact"
+    bl_options = {'INTERNAL'}                         # the contact lists' row button
 
-    frame: bpy.props.IntProperty(name="Frame")
+    frame: bpy.props.IntProperty(name="Frame", description="Contact frame of the action")
 
     def run(self, context, obj, action):
-        context.scene.frame_set(self.frame)
+        nla_time.set_scene_to_action_frame(context.scene, obj, self.frame)
         return {'FINISHED'}
 
 
-class DEFTNET_OT_retime(_ArmatureActionOperator, bpy.types.Operator):
+class DEFTNET_OT_retime(RetimeSettings, _ArmatureActionOperator, bpy.types.Operator):
     """Resample every contact-to-contact cycle to one period into a new action"""
     bl_idname = "deftnet.retime"
     bl_label = "Make Periodic"
     bl_options = {'REGISTER', 'UNDO'}
 
-    period_mode: bpy.props.EnumProperty(name="Period", items=PERIOD_MODE_ITEMS, default='MEDIAN')
-    period: bpy.props.FloatProperty(name="Frames", default=30.0, soft_min=2.0)
-    bpm: bpy.props.FloatProperty(name="BPM", default=120.0, soft_min=1.0)
-    beats_per_cycle: bpy.props.FloatProperty(name="Beats per Cycle", default=2.0, soft_min=0.5)
-    in_place: bpy.props.BoolProperty(name="In Place", default=False)
-    loop: bpy.props.BoolProperty(name="Seamless Loop", default=False)
-
     def invoke(self, context, event):
-        settings = context.scene.deftnet
-        for name in ("period_mode", "period", "bpm", "beats_per_cycle", "in_place", "loop"):
-            setattr(self, name, getattr(settings, name))
+        for name, value in context.scene.deftnet.retime_settings().items():
+            if not self.properties.is_property_set(name):
+                setattr(self, name, value)
         return self.execute(context)
 
     def run(self, context, obj, action):
@@ -221,9 +251,10 @@ class DEFTNET_OT_retime(_ArmatureActionOperator, bpy.types.Operator):
                 progress=wm.progress_update)
         finally:
             wm.progress_end()
-        pipeline.show_result(obj, context.scene, new_action, slot, result, self.loop)
+        left_tweak = pipeline.show_result(obj, context.scene, new_action, slot, result, self.loop)
         self.report({'INFO'}, f"{new_action.name}: {len(result.contacts) - 1} cycles of "
-                              f"{result.period:.3g} frames")
+                              f"{result.period:.3g} frames"
+                              + (" (NLA tweak mode ended to show it)" if left_tweak else ""))
         return {'FINISHED'}
 
 
@@ -297,7 +328,8 @@ class DEFTNET_OT_render_grid(_ArmatureActionOperator, bpy.types.Operator):
         description="Comma-separated rows: original, retimed, ground_truth, histrep, deftnet")
     frames: bpy.props.StringProperty(
         name="Frames", default="",
-        description="Comma-separated frames for the columns; empty chooses them")
+        description="Comma-separated scene frames for the columns (in NLA tweak mode, the "
+                    "action frames the tweaked strip plays there); empty chooses them")
 
     def invoke(self, context, event):
         context.window_manager.fileselect_add(self)
@@ -306,6 +338,8 @@ class DEFTNET_OT_render_grid(_ArmatureActionOperator, bpy.types.Operator):
     def run(self, context, obj, action):
         path = bpy.path.abspath(self.filepath)
         frames = render.parse_frames(self.frames)
+        if frames is not None:
+            frames = [nla_time.nearest_action_frame(obj, f) for f in frames]
         wm = context.window_manager
         wm.progress_begin(0.0, 1.0)
         try:
@@ -313,7 +347,7 @@ class DEFTNET_OT_render_grid(_ArmatureActionOperator, bpy.types.Operator):
                                         progress=wm.progress_update)
         finally:
             wm.progress_end()
-        self.report({'INFO'}, f"grid of {len(result.rows)} x {len(result.frames)} written to "
+        self.report({'INFO'}, f"Grid of {len(result.rows)} x {len(result.frames)} written to "
                               f"{result.path}")
         return {'FINISHED'}
 

@@ -3,7 +3,7 @@ import bpy
 import numpy as np
 
 from ..core.contacts import DOUBTFUL_BELOW
-from . import ghosts, markers
+from . import ghosts, markers, nla_time
 
 
 class _ContactList:
@@ -13,8 +13,9 @@ class _ContactList:
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
         confidence = markers.get_confidence(data, self.side).get(item.frame)
         doubtful = confidence is not None and confidence < DOUBTFUL_BELOW
+        at = nla_time.action_to_scene_frame(context.active_object, item.frame)
         row = layout.row(align=True)
-        row.operator("deftnet.jump_to_contact", text=f"Frame {item.frame}",
+        row.operator("deftnet.jump_to_contact", text=f"Frame {at:g}",
                      icon='ERROR' if doubtful else 'MARKER_HLT', emboss=False).frame = item.frame
         row.label(text="hand" if confidence is None else f"{confidence:.2f}")
         remove = row.operator("deftnet.remove_contact", text="", icon='X', emboss=False)
@@ -70,6 +71,8 @@ class DEFTNET_PT_contacts(_DeftNetPanel, bpy.types.Panel):
             return
         action = _action(context)
         layout.label(text=action.name if action else "No active action", icon='ACTION')
+        if nla_time.is_tweaking(obj):
+            layout.label(text="Tweaking its NLA strip: rows show scene frames", icon='NLA')
         row = layout.row(align=True)
         row.operator("deftnet.detect_contacts", icon='VIEWZOOM')
         row.operator("deftnet.mark_contact", icon='MARKER_HLT')
@@ -134,6 +137,7 @@ class DEFTNET_PT_retime(_DeftNetPanel, bpy.types.Panel):
         layout = self.layout
         settings = context.scene.deftnet
         layout.use_property_split = True
+        layout.use_property_decorate = False
         layout.prop(settings, "period_mode")
         if settings.period_mode == 'FRAMES':
             layout.prop(settings, "period")
@@ -156,7 +160,11 @@ def _row_toggle(layout, settings, row, label):
 
 
 class DEFTNET_PT_ghosts(_DeftNetPanel, bpy.types.Panel):
+    """Show, bake and choose the prediction ghosts; the header switches them on and off."""
     bl_label = "Prediction Ghosts"
+
+    def draw_header(self, context):
+        self.layout.prop(context.scene.deftnet.ghosts, "enabled", text="")
 
     def draw(self, context):
         layout = self.layout
@@ -171,44 +179,70 @@ class DEFTNET_PT_ghosts(_DeftNetPanel, bpy.types.Panel):
         _row_toggle(col, settings, "deftnet", "DeFT-Net")
         _row_toggle(col, settings, "histrep", "HistRep")
         _row_toggle(col, settings, "ground_truth", "Real Future")
-        col = layout.column(align=True)
-        col.use_property_split = True
-        col.prop(settings, "horizon")
-        col.prop(settings, "spacing")
-        col.prop(settings, "fade")
-        col.prop(settings, "thickness")
-        col.prop(settings, "spread")
-        col.prop(settings, "bake_on_show")
-        state = ghosts.readout()
-        data = state.get("data")
+        data = ghosts.readout().get("data")
         row = layout.row(align=True)
         row.operator("deftnet.bake_predictions", icon='RENDER_ANIMATION')
         if target is not None and data is not None:
             done = [data.baked_fraction(m) for m in ghosts.MODELS if m in data.baked]
             if done:
                 row.label(text=f"{100 * min(done):.0f}% baked")
-        if target is None or state.get("frame") is None:
-            return
-        self._draw_readout(layout, state, data)
+        layout.prop(settings, "bake_on_show")
 
-    @staticmethod
-    def _draw_readout(layout, state, data):
-        box = layout.box()
-        box.label(text=f"Frame {state['frame']}: error vs real motion (MPJPE, mm)",
-                  icon='DRIVER_DISTANCE')
-        offsets = state.get("offsets", [])
-        if data is not None and offsets:
-            secs = "  ".join(f"{k / data.model_fps:.2f}" for k in offsets)
-            box.label(text=f"seconds ahead:  {secs}")
-        for model, errs in state.get("errors", {}).items():
-            values = "  ".join("-" if not np.isfinite(e) else f"{e:.0f}" for e in errs)
-            box.label(text=f"{ghosts.ROW_LABELS[model]}:  {values}")
-        for row, msg in state.get("messages", {}).items():
-            box.label(text=f"{ghosts.ROW_LABELS.get(row, 'Ghosts')}: {msg}", icon='INFO')
-        if data is not None and data.period is not None:
-            box.label(text=f"Gait period {data.period:.1f} frames ({data.period_source})")
-        elif data is not None and data.period_error:
-            box.label(text=data.period_error, icon='ERROR')
+
+class DEFTNET_PT_ghosts_display(_DeftNetPanel, bpy.types.Panel):
+    """How far ahead the ghosts reach and how they are drawn."""
+    bl_label = "Display"
+    bl_parent_id = "DEFTNET_PT_ghosts"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        settings = context.scene.deftnet.ghosts
+        col = layout.column(align=True)
+        col.prop(settings, "horizon")
+        col.prop(settings, "spacing")
+        col = layout.column(align=True)
+        col.prop(settings, "fade")
+        col.prop(settings, "thickness")
+        col.prop(settings, "spread")
+
+
+class DEFTNET_PT_ghosts_accuracy(_DeftNetPanel, bpy.types.Panel):
+    """Each model's error against the real motion at the current frame, and the gait period."""
+    bl_label = "Accuracy"
+    bl_parent_id = "DEFTNET_PT_ghosts"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        settings = context.scene.deftnet.ghosts
+        state = ghosts.readout()
+        if not settings.enabled or settings.armature is None or state.get("frame") is None:
+            self.layout.label(text="Show ghosts to compare them with the real motion",
+                              icon='INFO')
+            return
+        _draw_readout(self.layout, state, state.get("data"))
+
+
+def _draw_readout(layout, state, data):
+    """The MPJPE of each model at each ghost, the rows' messages and the gait period."""
+    box = layout.box()
+    box.label(text=f"Frame {state['frame']}: error vs real motion (MPJPE, mm)",
+              icon='DRIVER_DISTANCE')
+    offsets = state.get("offsets", [])
+    if data is not None and offsets:
+        secs = "  ".join(f"{k / data.model_fps:.2f}" for k in offsets)
+        box.label(text=f"Seconds ahead:  {secs}")
+    for model, errs in state.get("errors", {}).items():
+        values = "  ".join("-" if not np.isfinite(e) else f"{e:.0f}" for e in errs)
+        box.label(text=f"{ghosts.ROW_LABELS[model]}:  {values}")
+    for row, msg in state.get("messages", {}).items():
+        box.label(text=f"{ghosts.ROW_LABELS.get(row, 'Ghosts')}: {msg}", icon='INFO')
+    if data is not None and data.period is not None:
+        box.label(text=f"Gait period {data.period:.1f} frames ({data.period_source})")
+    elif data is not None and data.period_error:
+        box.label(text=data.period_error, icon='ERROR')
 
 
 class DEFTNET_PT_grid(_DeftNetPanel, bpy.types.Panel):
@@ -226,5 +260,5 @@ class DEFTNET_PT_grid(_DeftNetPanel, bpy.types.Panel):
 
 classes = (DEFTNET_UL_contacts, DEFTNET_UL_left_contacts, DEFTNET_PT_contacts,
            DEFTNET_UL_mapping, DEFTNET_PT_mapping, DEFTNET_PT_retime, DEFTNET_PT_ghosts,
-           DEFTNET_PT_grid)
+           DEFTNET_PT_ghosts_display, DEFTNET_PT_ghosts_accuracy, DEFTNET_PT_grid)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -7,7 +7,7 @@ from ..core import retime as core_retime
 from ..core import rig_mapping as core_mapping
 from ..core.motion import joint_positions, subset
 from ..core.skeleton import CANONICAL_JOINTS, MappingError
-from . import anim_io, markers
+from . import anim_io, markers, nla_time
 
 
 def armature_up(obj):
@@ -185,9 +185,14 @@ def retime(obj, action, period_mode="MEDIAN", period=None, bpm=None, beats_per_c
     return new_action, slot, result
 
 
-def show_result(obj, scene, new_action, slot, result, loop):
-    """Assign the periodic action to ``obj`` and fit the scene's range to its cycles."""
+def show_result(obj, scene, new_action, slot, result, loop) -> bool:
+    """Make the periodic action ``obj``'s active action and fit the scene's range to its cycles.
+    In NLA tweak mode the tweaked strip keeps its own action (it cannot be swapped while
+    tweaked), so tweak mode ends first and the new action plays on top of the NLA, in scene
+    time (its frames are the scene's); returns whether tweak mode ended."""
+    left_tweak = nla_time.leave_tweak_mode(obj)
     anim_io.assign_action(obj, new_action, slot)
     scene.frame_start = int(result.contacts[0])
     # a seamless loop's last frame repeats its first: play up to the frame before it
     scene.frame_end = int(result.contacts[-1]) - (1 if loop else 0)
+    return left_tweak

@@ -42,6 +42,16 @@ def _ghosts_changed(self, context):
     ghosts.settings_changed(context.scene)
 
 
+def _ghosts_toggled(self, context):
+    """Header toggle: hide the ghosts (they stop following the playhead) or bring them back
+    up to date with the current frame."""
+    from . import ghosts
+    coll = ghosts.collection(self.id_data, create=False)
+    if coll is not None and coll.hide_viewport == self.enabled:
+        coll.hide_viewport = coll.hide_render = not self.enabled
+    ghosts.settings_changed(self.id_data)
+
+
 def _is_armature(self, obj):
     return obj.type == 'ARMATURE'
 
@@ -54,8 +64,9 @@ def _color(name, default, description):
 
 class DeftNetGhostSettings(bpy.types.PropertyGroup):
     enabled: bpy.props.BoolProperty(
-        name="Ghosts On", default=False,
-        description="Ghosts follow the playhead (set by Show Ghosts, cleared by Clear Ghosts)")
+        name="Ghosts On", default=False, update=_ghosts_toggled,
+        description="Ghosts follow the playhead; off hides them (Show Ghosts sets it, Clear "
+                    "Ghosts clears it)")
     armature: bpy.props.PointerProperty(
         name="Armature", type=bpy.types.Object, poll=_is_armature,
         description="Armature whose action the ghosts predict")
@@ -92,8 +103,11 @@ class DeftNetGhostSettings(bpy.types.PropertyGroup):
                                "Colour of the real future")
 
 
-class DeftNetSceneSettings(bpy.types.PropertyGroup):
-    period_mode: bpy.props.EnumProperty(name="Period", items=PERIOD_MODE_ITEMS, default='MEDIAN')
+class RetimeSettings:
+    """The periodic-retime settings, declared once: the scene's panel settings and the
+    ``deftnet.retime`` operator (whose invoke takes the scene's values) both inherit them."""
+    period_mode: bpy.props.EnumProperty(name="Period", items=PERIOD_MODE_ITEMS, default='MEDIAN',
+                                        description="Where the period of the cycles comes from")
     period: bpy.props.FloatProperty(name="Frames", default=30.0, soft_min=2.0, precision=2,
                                     description="Frames per contact-to-contact cycle")
     bpm: bpy.props.FloatProperty(name="BPM", default=120.0, soft_min=1.0, precision=2,
@@ -105,6 +119,13 @@ class DeftNetSceneSettings(bpy.types.PropertyGroup):
                                      description="Remove the root's forward progress")
     loop: bpy.props.BoolProperty(name="Seamless Loop", default=False,
                                  description="Blend the end into the start and make the action cyclic")
+
+    def retime_settings(self) -> dict:
+        """``{name: value}`` of the retime settings (the keywords of ``pipeline.retime``)."""
+        return {name: getattr(self, name) for name in RetimeSettings.__annotations__}
+
+
+class DeftNetSceneSettings(RetimeSettings, bpy.types.PropertyGroup):
     contact_index: bpy.props.IntProperty(name="Active Contact", default=0, min=0)
     left_contact_index: bpy.props.IntProperty(name="Active Left Contact", default=0, min=0)
     ghosts: bpy.props.PointerProperty(type=DeftNetGhostSettings)
