@@ -189,11 +189,14 @@ class DEFTNET_PT_ghosts(_DeftNetPanel, bpy.types.Panel):
         layout.prop(settings, "bake_on_show")
 
 
-class DEFTNET_PT_ghosts_display(_DeftNetPanel, bpy.types.Panel):
-    """How far ahead the ghosts reach and how they are drawn."""
-    bl_label = "Display"
+class _GhostsSubPanel(_DeftNetPanel):
     bl_parent_id = "DEFTNET_PT_ghosts"
     bl_options = {'DEFAULT_CLOSED'}
+
+
+class DEFTNET_PT_ghosts_display(_GhostsSubPanel, bpy.types.Panel):
+    """How far ahead the ghosts reach and how they are drawn."""
+    bl_label = "Display"
 
     def draw(self, context):
         layout = self.layout
@@ -209,11 +212,9 @@ class DEFTNET_PT_ghosts_display(_DeftNetPanel, bpy.types.Panel):
         col.prop(settings, "spread")
 
 
-class DEFTNET_PT_ghosts_accuracy(_DeftNetPanel, bpy.types.Panel):
+class DEFTNET_PT_ghosts_accuracy(_GhostsSubPanel, bpy.types.Panel):
     """Each model's error against the real motion at the current frame, and the gait period."""
     bl_label = "Accuracy"
-    bl_parent_id = "DEFTNET_PT_ghosts"
-    bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):
         settings = context.scene.deftnet.ghosts
