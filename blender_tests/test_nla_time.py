@@ -108,3 +108,18 @@ def test_detection_and_retime_agree_with_the_plain_action(walker):
     assert new.name == plain_name and action_keys(new, obj) == plain_keys
     assert (bpy.context.scene.frame_start, bpy.context.scene.frame_end) == plain_range
     assert len(obj.animation_data.nla_tracks[0].strips) == 1     # the strip is left as it was
+
+
+def test_grid_columns_are_typed_in_scene_frames(walker, monkeypatch, tmp_path):
+    render = installed("blender.render")
+    tweak_in_strip(walker)
+    seen = {}
+
+    def grid(obj, action, path, frames=None, **kwargs):       # what the renderer is given
+        seen.update(action=action, frames=frames)
+        return types.SimpleNamespace(rows=["original"], frames=frames, path=path)
+
+    monkeypatch.setattr(render, "render_grid", grid)
+    assert bpy.ops.deftnet.render_grid('EXEC_DEFAULT', filepath=str(tmp_path / "grid.png"),
+                                       rows="original", frames="50,60,71") == {'FINISHED'}
+    assert seen == {"action": walker.animation_data.action, "frames": [16, 21, 27]}
