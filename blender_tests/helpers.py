@@ -6,6 +6,7 @@ import json
 import os
 import re
 import sys
+import types
 
 import numpy as np
 
@@ -101,19 +102,25 @@ def action_keys(action, obj):
 
 
 class RecordingLayout:
-    """Records what a panel or list draws (enough of UILayout for our panels)."""
+    """Records what a panel or list draws (enough of UILayout for our panels). Child layouts
+    inherit the property split and decorate flags as Blender's do; a property drawn split
+    with its decorator column left on (Blender's default) fails the draw."""
 
-    def __init__(self, log):
+    def __init__(self, log, split=False, decorate=True):
         self.log = log
-        self.use_property_split = False
+        self.use_property_split = split
+        self.use_property_decorate = decorate
+        self.active = self.enabled = True
 
     def _child(self, *args, **kwargs):
-        return RecordingLayout(self.log)
+        return RecordingLayout(self.log, self.use_property_split, self.use_property_decorate)
 
     row = column = box = split = _child
 
     def prop(self, data, name, **kwargs):
         assert hasattr(data, name), name
+        assert not (self.use_property_split and self.use_property_decorate), \
+            f"{name} drawn with property split but use_property_decorate left on"
         self.log.append(("prop", name))
 
     def prop_search(self, data, name, search_data, search_name, **kwargs):
@@ -127,13 +134,40 @@ class RecordingLayout:
         import bpy
         module, name = idname.split(".")
         assert hasattr(getattr(bpy.ops, module), name), idname
-        self.log.append(("operator", idname, kwargs.get("icon")))
+        self.log.append(("operator", idname, kwargs.get("icon"), kwargs.get("text")))
         return type("Props", (), {})()
 
     def template_list(self, list_type, list_id, data, name, active_data, active_name, **kwargs):
         import bpy
         assert hasattr(bpy.types, list_type) and hasattr(active_data, active_name), list_type
         self.log.append(("list", list_type))
+
+
+def draw_panel(idname, context=None, part="draw"):
+    """What registered panel ``idname`` draws (``part`` 'draw' or 'draw_header') as
+    :class:`RecordingLayout` records it; ``[]`` for a panel without that part."""
+    import bpy
+    cls = getattr(bpy.types, idname)
+    log = []
+    method = getattr(cls, part, None)
+    if method is not None:
+        method(types.SimpleNamespace(layout=RecordingLayout(log)), context or bpy.context)
+    return log
+
+
+def panel_tree(category):
+    """``{panel idname: [sub-panel idnames]}`` of the registered sidebar panels of tab
+    ``category`` (top-level panels and every sub-panel as keys)."""
+    import bpy
+    panels = [cls for cls in bpy.types.Panel.__subclasses__()
+              if getattr(cls, "bl_category", None) == category
+              and getattr(bpy.types, cls.__name__, None) is cls]          # registered now
+    tree = {cls.__name__: [] for cls in panels}
+    for cls in panels:
+        parent = getattr(cls, "bl_parent_id", "")
+        if parent:
+            tree.setdefault(parent, []).append(cls.__name__)
+    return tree
 
 
 def load_script(name):
