@@ -114,7 +114,7 @@ def test_bad_grid_input(walker, tmp_path, kwargs, message):
 
 def test_unwritable_output_is_cancelled(walker, tmp_path):
     before = snapshot()
-    with pytest.raises(RuntimeError, match="output folder does not exist"):
+    with pytest.raises(RuntimeError, match="Output folder does not exist"):
         bpy.ops.deftnet.render_grid('EXEC_DEFAULT', filepath=str(tmp_path / "no" / "x.png"),
                                     rows="original,retimed")
     ro = tmp_path / "ro"
@@ -122,7 +122,7 @@ def test_unwritable_output_is_cancelled(walker, tmp_path):
     os.chmod(ro, 0o500)
     try:
         if not os.access(ro, os.W_OK):                # (root can write anywhere)
-            with pytest.raises(RuntimeError, match="cannot be written"):
+            with pytest.raises(RuntimeError, match="(?i)cannot be written"):
                 bpy.ops.deftnet.render_grid('EXEC_DEFAULT', filepath=str(ro / "x.png"),
                                             rows="original,retimed")
     finally:
