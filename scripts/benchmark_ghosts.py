@@ -51,13 +51,11 @@ def main(argv=None):
     exchange.open_input(args.input)
     obj = exchange.animated_armatures()[0]
     scene = bpy.context.scene
-    if args.model_dir:
-        predict = _bpy_env.submodule(pkg, "core.predict")
-        ghosts.set_predictor(predict.Predictor(args.model_dir, threads=args.threads))
-    ghosts._threads = lambda: args.threads
-    predictor = ghosts.get_predictor(args.threads)
+    predict = _bpy_env.submodule(pkg, "core.predict")
+    predictor = predict.Predictor(args.model_dir or None, threads=args.threads)
+    ghosts.set_predictor(predictor)
     ghosts.show(scene, obj)
-    data = ghosts.readout()["data"]
+    data = ghosts.readout(scene)["data"]
     start = data.first + max(data.need.values())
     frames = list(range(start, min(start + args.frames, data.first + len(data.positions))))
     if len(frames) < 2:
@@ -121,6 +119,7 @@ def main(argv=None):
             print(f"  grid {rows}: {cells} cells, {res.size[0]}x{res.size[1]} px, {s:.2f} s "
                   f"= {s / cells:.3f} s per cell")
     ghosts.clear(scene)
+    ghosts.set_predictor(None)
     for module in reversed(own):
         module.unregister()
     return 0
@@ -129,6 +128,6 @@ def main(argv=None):
 if __name__ == "__main__":
     try:
         sys.exit(main())
-    except Exception as err:                            # noqa: BLE001 (GhostError, GridError, ...)
+    except Exception as err:                            # noqa: BLE001 (ForecastError, GridError, ...)
         print(f"benchmark_ghosts: error: {err}", file=sys.stderr)
         sys.exit(1)

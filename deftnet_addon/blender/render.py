@@ -38,6 +38,7 @@ CONTACT_COLOR = (0.9, 0.05, 0.05)
 CELL_PX = 240                       # pixel height of one cell
 FUTURE_STEPS = (1, 5, 10, 15, 20, 25)
 _J = {n: i for i, n in enumerate(CANONICAL_JOINTS)}
+_FACES = preview.stick_topology(CANONICAL_PARENTS)[2]
 
 
 class GridError(DeftNetError, ValueError):
@@ -148,8 +149,7 @@ def build_rows(obj, action, rows, frames=None, start=None, mapping=None):
     predicted = [r for r in rows if r in PREDICTED]
     preds = {}
     if predicted:
-        predictor = ghosts.get_predictor(ghosts._threads())
-        data = ghosts.ActionData(obj, action, predictor, mapping)
+        data = ghosts.forecast(obj, action, mapping)       # the ghosts' cached forecast
         need = {}
         for model in predicted:
             if model in data.failed:
@@ -173,7 +173,7 @@ def build_rows(obj, action, rows, frames=None, start=None, mapping=None):
             raise GridError(f"frames {late} are outside the forecast from frame {start} "
                             f"(frames {start + 1}-{int(horizon)})")
         for model in predicted:
-            fut = data.prediction(predictor, model, start - data.first)
+            fut = data.prediction(model, start - data.first)
             if fut is None:
                 raise GridError(data.failed.get(model, f"{model} cannot predict at {start}"))
             seq = np.concatenate((base[start - first][None], fut), axis=0)   # offset 0 = now
@@ -323,7 +323,7 @@ def render_grid(obj, action, path, rows="ground_truth,histrep,deftnet", frames=N
                 centre = np.array([ref_poses[c, _J["hips"], 0], ref_poses[c, _J["hips"], 1], floor])
                 p = (poses[c] - centre) @ rot.T + np.array([c * cell_w, 0.0, z_base])
                 verts = preview.stick_vertices(p, CANONICAL_PARENTS, radius)
-                _mesh_object(scene, f"{row} {frames[c]}", verts, ghosts.TOPOLOGY[2], COLORS[row])
+                _mesh_object(scene, f"{row} {frames[c]}", verts, _FACES, COLORS[row])
                 if row in errors and np.isfinite(errors[row][c]):
                     _text(scene, f"error {row} {frames[c]}", f"MPJPE {errors[row][c]:.0f} mm",
                           (c * cell_w, -0.5 * height, z_base - 0.075 * height),
