@@ -1,4 +1,5 @@
-"""Shared set-up of the ghost and grid tests: a walking BVH armature and a predictor.
+"""Shared set-up of the ghost and grid tests: a walking armature (the committed metarig
+sample, or the shared mocap's BVH) and a predictor.
 
 When the shipped ONNX models are present the real :class:`core.predict.Predictor` is used.
 Otherwise :class:`StandInPredictor` keeps the whole real pipeline (resampling, model frames,
@@ -9,9 +10,13 @@ import os
 
 import numpy as np
 
-from helpers import MOCAP, import_bvh, installed, activate
+import bpy
+
+from helpers import MOCAP, SAMPLE_RIGS, import_bvh, installed, activate
 
 WALK = os.path.join(MOCAP, "bandai_namco", "dataset-1_walk_normal_001.bvh")
+SAMPLE_WALK = os.path.join(SAMPLE_RIGS, "metarig_walk.blend")    # 194 frames at 24 fps
+SAMPLE_WALKER = "MetarigWalker"
 
 
 def models_shipped():
@@ -61,6 +66,15 @@ def predictor():
 
 
 def load_walk():
+    """The shared mocap's walk imported as a BVH armature (active)."""
     arm = import_bvh(WALK)
+    activate(arm)
+    return arm
+
+
+def load_sample_walk():
+    """The committed metarig walk opened as the current file; its armature (active)."""
+    bpy.ops.wm.open_mainfile(filepath=SAMPLE_WALK, load_ui=False)
+    arm = bpy.data.objects[SAMPLE_WALKER]
     activate(arm)
     return arm

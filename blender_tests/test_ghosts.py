@@ -1,38 +1,57 @@
 """Prediction ghosts: geometry equals the predictor's output in world space, follows the
-playhead, clears cleanly, caches, rejects bad input, and never leaks handlers."""
+playhead, clears cleanly, caches, bakes as a cancellable job, keeps a readout per scene,
+rejects bad input, and never leaks handlers. Driven by the committed metarig walk (the
+shared mocap's BVH walk adds a second, real-mocap source where it is present)."""
 import os
+from types import SimpleNamespace
 
 import addon_utils
 import bpy
 import numpy as np
 import pytest
 
-from ghost_fixtures import WALK, load_walk, predictor as make_predictor
+from ghost_fixtures import WALK, load_sample_walk, load_walk, predictor as make_predictor
 from helpers import PKG, RecordingLayout, activate, installed
 
 ghosts = installed("blender.ghosts")
+operators = installed("blender.operators")
+progress = installed("blender.progress")
+pipeline = installed("blender.pipeline")
 preview = installed("core.preview")
 skeleton = installed("core.skeleton")
 
-pytestmark = pytest.mark.skipif(not os.path.isfile(WALK), reason="shared mocap not found")
 J = len(skeleton.CANONICAL_JOINTS)
+BAKE_CHUNK = installed("core.forecast").BAKE_CHUNK
 
 
-@pytest.fixture
-def walker(empty_scene):
-    ghosts.invalidate()
+def _walker(load):
     pred = make_predictor()
-    arm = load_walk()
+    arm = load()
+    ghosts.invalidate()
     yield arm, pred
     ghosts.clear(bpy.context.scene)
     ghosts.set_predictor(None)
 
 
-def blender_joints(arm, frame):
-    """World positions (J, 3) of the canonical joints, evaluated by Blender itself."""
+@pytest.fixture
+def walker():
+    """The metarig walk (committed) and the predictor."""
+    yield from _walker(load_sample_walk)
+
+
+@pytest.fixture(params=["sample_rig", "mocap_bvh"])
+def any_walker(request, empty_scene):
+    """The metarig walk, and the shared mocap's BVH walk where it is present."""
+    if request.param == "mocap_bvh" and not os.path.isfile(WALK):
+        pytest.skip("shared mocap not found (the sample-rig case covers ghosts)")
+    yield from _walker(load_sample_walk if request.param == "sample_rig" else load_walk)
+
+
+def blender_joints(arm, frame, mapping):
+    """World positions (J, 3) of the canonical joints ({joint: bone} ``mapping``), evaluated
+    by Blender itself."""
     scene = bpy.context.scene
     scene.frame_set(frame)
-    _, mapping = skeleton.map_bones([b.name for b in arm.data.bones])
     mw = arm.matrix_world
     return np.array([list(mw @ arm.pose.bones[mapping[j]].head)
                      for j in skeleton.CANONICAL_JOINTS])
@@ -57,8 +76,8 @@ def show(arm):
 
 
 @pytest.mark.parametrize("baked", [False, True], ids=["on_the_fly", "baked"])
-def test_ghost_vertices_equal_predictor_output_in_world(walker, baked):
-    arm, pred = walker
+def test_ghost_vertices_equal_predictor_output_in_world(any_walker, baked):
+    arm, pred = any_walker
     scene = bpy.context.scene
     scene.deftnet.ghosts.bake_on_show = baked
     arm.location = (0.5, -2.0, 0.0)                  # world != armature space
@@ -70,7 +89,8 @@ def test_ghost_vertices_equal_predictor_output_in_world(walker, baked):
     data = ghosts.readout()["data"]
     assert data.baked_fraction("deftnet") == (1.0 if baked else pytest.approx(0.0, abs=0.02))
     first = data.first
-    hist = np.array([blender_joints(arm, f) for f in range(first, frame + 1)])
+    mapping = pipeline.rig_mapping(arm)
+    hist = np.array([blender_joints(arm, f, mapping) for f in range(first, frame + 1)])
     scene.frame_set(frame)
     settings = scene.deftnet.ghosts
     offsets = preview.ghost_offsets(settings.horizon, settings.spacing)
@@ -91,7 +111,7 @@ def test_ghost_vertices_equal_predictor_output_in_world(walker, baked):
         t = frame + k * data.fps / 25.0
         lo = int(np.floor(t))
         w = t - lo
-        truth = (1 - w) * blender_joints(arm, lo) + w * blender_joints(arm, lo + 1)
+        truth = (1 - w) * blender_joints(arm, lo, mapping) + w * blender_joints(arm, lo + 1, mapping)
         scene.frame_set(frame)
         v, _ = world_verts(f"ground_truth:{k}")
         np.testing.assert_allclose(v[:J], truth, atol=1e-3 * data.height)
@@ -174,36 +194,44 @@ def test_history_too_short_hides_model_ghosts_only(walker):
     assert not objs["deftnet:24"].hide_viewport, ghosts.readout()["messages"]
 
 
-def test_bake_matches_on_the_fly_and_undo_invalidates(walker):
-    arm, _ = walker
+def _cached(arm):
+    return ghosts.cached_forecast(arm, arm.animation_data.action)
+
+
+def _show_unbaked(arm, frame):
+    """Ghosts of ``arm`` shown at ``frame`` without the bake on show; the scene."""
     scene = bpy.context.scene
     scene.deftnet.ghosts.bake_on_show = False
-    scene.frame_set(100)
+    scene.frame_set(frame)
     show(arm)
+    return scene
+
+
+def test_bake_matches_on_the_fly_and_undo_invalidates(walker):
+    arm, _ = walker
+    scene = _show_unbaked(arm, 100)
     fly, _ = world_verts("histrep:12")
     ghosts.invalidate()
     activate(arm)
     assert bpy.ops.deftnet.bake_predictions() == {'FINISHED'}
     data = ghosts.readout()["data"]
-    key = ghosts.data_key(arm, arm.animation_data.action)
-    assert ghosts._cache[key].baked_fraction("histrep") == 1.0
+    assert _cached(arm).baked_fraction("histrep") == 1.0
     scene.frame_set(101)
     scene.frame_set(100)
     baked, _ = world_verts("histrep:12")
     np.testing.assert_allclose(baked, fly, atol=1e-3 * data.height)
     ghosts._on_undo_redo(scene)                      # what undo_post/redo_post run
-    assert ghosts._cache[key].baked_fraction("histrep") < 0.05
+    assert _cached(arm).baked_fraction("histrep") < 0.05
     # and a real undo step
     ghosts.bake(scene)
-    assert ghosts._cache[key].baked_fraction("histrep") == 1.0
+    assert _cached(arm).baked_fraction("histrep") == 1.0
     name = arm.name
     bpy.ops.ed.undo_push(message="before")
     bpy.context.scene.frame_set(104)
     bpy.ops.ed.undo_push(message="after")
     bpy.ops.ed.undo()
     arm = bpy.data.objects[name]
-    key = ghosts.data_key(arm, arm.animation_data.action)
-    assert key not in ghosts._cache or ghosts._cache[key].baked_fraction("histrep") < 0.05
+    assert _cached(arm) is None or _cached(arm).baked_fraction("histrep") < 0.05
     assert len(ghosts.ghost_objects(bpy.context.scene)) == 18
 
 
@@ -311,10 +339,10 @@ def test_cache_survives_scrubbing(walker):
     scene.frame_set(100)
     show(arm)
     ghosts.bake(scene)
-    key = ghosts.data_key(arm, arm.animation_data.action)
+    data = _cached(arm)
     for f in range(100, 140, 3):
         scene.frame_set(f)
-    assert key in ghosts._cache and ghosts._cache[key].baked_fraction("deftnet") == 1.0
+    assert _cached(arm) is data and data.baked_fraction("deftnet") == 1.0
 
 
 def test_spread_moves_models_sideways_and_keeps_truth(walker):
@@ -337,3 +365,159 @@ def test_spread_moves_models_sideways_and_keeps_truth(walker):
                                atol=1e-3 * data.height)
     np.testing.assert_allclose(t1, t0, atol=1e-6 * data.height)
     assert abs(left[2]) < 1e-12 and np.linalg.norm(left) == pytest.approx(1.0)
+
+
+# ---- Bake Predictions as a modal, cancellable job ---------------------------------------------
+def _driven(op_class, log):
+    """The operator's own modal code on a stand-in instance (background Blender has no
+    window event loop to run a modal operator in)."""
+    methods = {name: getattr(op_class, name) for name in
+               ("modal", "cancel", "finish", "_begin", "_stop", "_end", "bl_label")}
+    methods["report"] = lambda self, kind, text: log.append((set(kind), text))
+    return type("Driven", (), methods)()
+
+
+def _filled(data, model):
+    return ~np.isnan(data.baked[model][:, 0, 0, 0])
+
+
+def test_modal_bake_cancelled_after_chunks_keeps_the_cache_consistent(walker):
+    arm, _ = walker
+    scene = _show_unbaked(arm, 150)
+    data = _cached(arm)
+    data.baked["deftnet"][:] = np.nan                  # only what the job bakes
+    data.baked["histrep"][:] = np.nan
+    scene.frame_set(5)                                 # ghosts refreshed after the job predict nothing
+    log = []
+    op = _driven(operators.DEFTNET_OT_bake_predictions, log)
+    job = ghosts.bake_job(scene, arm)
+    total = job.total
+    assert total == sum(len(data.positions) - data.need[m] for m in ghosts.MODELS)
+    op._begin(bpy.context, job)
+    timer = SimpleNamespace(type='TIMER')
+    for _ in range(3):
+        assert op.modal(bpy.context, timer) == {'RUNNING_MODAL'}
+    assert op.modal(bpy.context, SimpleNamespace(type='MOUSEMOVE')) == {'PASS_THROUGH'}
+    assert op.modal(bpy.context, SimpleNamespace(type='ESC')) == {'CANCELLED'}
+    done = 3 * BAKE_CHUNK
+    assert log == [({'WARNING'}, f"Cancelled after {done} of {total} frames")]
+    assert op._timer is None
+    # whole chunks only: every stored prediction is complete, the rest untouched
+    first = ghosts.MODELS[0]
+    assert _filled(data, first).sum() == done and _filled(data, ghosts.MODELS[1]).sum() == 0
+    assert np.isfinite(data.baked[first][_filled(data, first)]).all()
+    # and valid: equal to predicting that frame on the fly
+    i = int(np.flatnonzero(_filled(data, first))[-1])
+    kept = data.baked[first][i].copy()
+    data.baked[first][i] = np.nan
+    np.testing.assert_allclose(data.prediction(first, i), kept, atol=1e-3 * data.height)
+    # a later bake makes only the missing predictions, through the same steps
+    assert ghosts.bake_job(scene, arm).total == total - done
+    assert bpy.ops.deftnet.bake_predictions('INVOKE_DEFAULT') == {'FINISHED'}  # no window: at once
+    assert all(data.baked_fraction(m) == 1.0 for m in ghosts.MODELS)
+
+
+def test_modal_bake_runs_to_the_end_and_stops_when_the_action_changes(walker):
+    arm, _ = walker
+    scene = _show_unbaked(arm, 150)
+    log = []
+    op = _driven(operators.DEFTNET_OT_bake_predictions, log)
+    data = _cached(arm)
+    chunks = sum(-(-len(data.pending(m)) // BAKE_CHUNK) for m in ghosts.MODELS)
+    op._begin(bpy.context, ghosts.bake_job(scene, arm))
+    results = [op.modal(bpy.context, SimpleNamespace(type='TIMER'))]
+    while results[-1] == {'RUNNING_MODAL'} and len(results) <= chunks:
+        results.append(op.modal(bpy.context, SimpleNamespace(type='TIMER')))
+    assert results[-1] == {'FINISHED'} and len(results) == chunks
+    assert log[0][1].startswith(f"{op._job.total} predictions baked for ")
+    assert _cached(arm).baked_fraction("deftnet") == 1.0
+    # the action is edited mid-bake: the job stops with an error, the new forecast is clean
+    ghosts.invalidate()
+    log.clear()
+    op._begin(bpy.context, ghosts.bake_job(scene, arm))
+    assert op.modal(bpy.context, SimpleNamespace(type='TIMER')) == {'RUNNING_MODAL'}
+    action = arm.animation_data.action
+    fc = next(iter(installed("blender.anim_io").action_fcurves(action, arm)))
+    fc.keyframe_points[0].co.y += 0.01                 # the user edits a key
+    fc.update()
+    action.update_tag()
+    bpy.context.view_layer.update()                    # depsgraph_update_post drops the forecast
+    assert op.modal(bpy.context, SimpleNamespace(type='TIMER')) == {'CANCELLED'}
+    assert log and log[0][0] == {'ERROR'} and "changed during the bake" in log[0][1]
+    assert _cached(arm) is None or _cached(arm).baked_fraction("histrep") == 0.0
+
+
+def test_show_ghosts_bakes_through_the_job_and_reports_a_cancel(walker):
+    arm, _ = walker
+    scene = bpy.context.scene
+    scene.frame_set(150)
+    activate(arm)
+    assert bpy.ops.deftnet.show_ghosts('INVOKE_DEFAULT') == {'FINISHED'}
+    assert all(_cached(arm).baked_fraction(m) == 1.0 for m in ghosts.MODELS)
+    ghosts.invalidate()
+    log = []
+    op = _driven(operators.DEFTNET_OT_show_ghosts, log)
+    op._begin(bpy.context, ghosts.bake_job(scene, arm))
+    op.modal(bpy.context, SimpleNamespace(type='TIMER'))
+    assert op.modal(bpy.context, SimpleNamespace(type='RIGHTMOUSE')) == {'FINISHED'}
+    assert log[0][0] == {'WARNING'} and log[0][1].startswith(f"Bake cancelled after {BAKE_CHUNK} of ")
+    assert not ghosts.ghost_objects(scene)["deftnet:4"].hide_viewport   # still shown
+
+
+def test_progress_helper_ends_even_when_the_work_fails():
+    seen = []
+    with pytest.raises(ZeroDivisionError):
+        with progress.progress(bpy.context, 10, "Work") as step:
+            step(5)
+            seen.append(5)
+            1 / 0
+    bar = progress.Progress(bpy.context, 4)
+    bar.update(2)
+    bar.end()
+    bar.end()                                          # a second end is harmless
+    assert seen == [5]
+
+
+# ---- per-scene state and what invalidates a forecast --------------------------------------------
+def test_each_scene_keeps_its_own_readout_until_a_file_loads(walker):
+    arm, _ = walker
+    scene = bpy.context.scene
+    scene.frame_set(100)
+    show(arm)
+    other = bpy.data.scenes.new("Other")
+    other.deftnet.ghosts.armature = arm
+    other.deftnet.ghosts.show_histrep = False
+    ghosts.future_poses(other, 130)
+    assert ghosts.readout(scene)["frame"] == 100 and ghosts.readout()["frame"] == 100
+    assert ghosts.readout(other)["frame"] == 130 and set(ghosts.readout(other)["errors"]) == {"deftnet"}
+    assert set(ghosts.readout(scene)["errors"]) == set(ghosts.MODELS)
+    ghosts._on_render_start(other)                     # what render_init runs for a render
+    assert ghosts._view(other).rendering and not ghosts._view(scene).rendering
+    ghosts._on_render_end(other)
+    assert not ghosts._view(other).rendering
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert ghosts.readout()["frame"] is None and ghosts.readout()["data"] is None
+
+
+def test_a_changed_rig_mapping_or_position_makes_a_new_forecast(walker):
+    arm, _ = walker
+    scene = bpy.context.scene
+    scene.frame_set(120)
+    show(arm)
+    before = _cached(arm)
+    a, _ = world_verts("ground_truth:8")
+    mapping = pipeline.rig_mapping(arm)
+    swapped = dict(mapping, wrist_l=mapping["wrist_r"], wrist_r=mapping["wrist_l"])
+    pipeline.store_mapping(arm, swapped)
+    scene.frame_set(120)
+    now = _cached(arm)
+    assert now is not None and now is not before
+    b, _ = world_verts("ground_truth:8")
+    wl, wr = (skeleton.CANONICAL_JOINTS.index(j) for j in ("wrist_l", "wrist_r"))
+    np.testing.assert_allclose(b[wl], a[wr], atol=1e-6 * now.height)
+    arm.location.x += 1.0
+    bpy.context.view_layer.update()
+    scene.frame_set(120)
+    assert _cached(arm) is not now
+    c, _ = world_verts("ground_truth:8")
+    np.testing.assert_allclose(c[:J, 0] - b[:J, 0], 1.0, atol=1e-5)

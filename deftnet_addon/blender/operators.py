@@ -9,6 +9,7 @@ from ..core import rig_presets
 from ..core.contacts import DOUBTFUL_BELOW, ContactError
 from ..core.errors import DeftNetError
 from . import anim_io, ghosts, markers, pipeline, render
+from .progress import JobOperator, progress
 from .properties import PERIOD_MODE_ITEMS
 
 FOOT_ITEMS = (('R', "Right", "Right foot"), ('L', "Left", "Left foot"))
@@ -161,12 +162,8 @@ class DEFTNET_OT_detect_contacts(_ArmatureActionOperator, bpy.types.Operator):
     bl_options = {'REGISTER', 'UNDO'}
 
     def run(self, context, obj, action):
-        wm = context.window_manager
-        wm.progress_begin(0, 1)
-        try:
+        with progress(context, label=self.bl_label):
             found = pipeline.detect_feet(obj, action)
-        finally:
-            wm.progress_end()
         if len(found["R"].frames) == 0:
             raise ContactError("no right-foot contacts found; mark them by hand")
         for side in markers.PREFIXES:
@@ -212,22 +209,18 @@ class DEFTNET_OT_retime(_ArmatureActionOperator, bpy.types.Operator):
         return self.execute(context)
 
     def run(self, context, obj, action):
-        wm = context.window_manager
-        wm.progress_begin(0.0, 1.0)
-        try:
+        with progress(context, label=self.bl_label) as step:
             new_action, slot, result = pipeline.retime(
                 obj, action, self.period_mode, period=self.period, bpm=self.bpm,
                 beats_per_cycle=self.beats_per_cycle, in_place=self.in_place, loop=self.loop,
-                progress=wm.progress_update)
-        finally:
-            wm.progress_end()
+                progress=step)
         pipeline.show_result(obj, context.scene, new_action, slot, result, self.loop)
         self.report({'INFO'}, f"{new_action.name}: {len(result.contacts) - 1} cycles of "
                               f"{result.period:.3g} frames")
         return {'FINISHED'}
 
 
-class DEFTNET_OT_show_ghosts(_ArmatureActionOperator, bpy.types.Operator):
+class DEFTNET_OT_show_ghosts(JobOperator, _ArmatureActionOperator, bpy.types.Operator):
     """Show each model's predicted future and the real future as ghosts that follow the playhead"""
     bl_idname = "deftnet.show_ghosts"
     bl_label = "Show Ghosts"
@@ -236,22 +229,27 @@ class DEFTNET_OT_show_ghosts(_ArmatureActionOperator, bpy.types.Operator):
     def run(self, context, obj, action):
         scene = context.scene
         ghosts.show(scene, obj)
-        data = ghosts.readout().get("data")
+        data = ghosts.readout(scene)["data"]
         if scene.deftnet.ghosts.bake_on_show and data is not None \
                 and len(data.positions) <= ghosts.AUTO_BAKE_FRAMES:
-            wm = context.window_manager
-            wm.progress_begin(0.0, 1.0)
-            try:
-                ghosts.bake(scene, obj, progress=wm.progress_update)
-            finally:
-                wm.progress_end()
+            return self.run_job(context, ghosts.bake_job(scene, obj))   # modal under a window
+        return self.finish(context, None, False)
+
+    def finish(self, context, job, cancelled):
+        """After the bake (if any): refresh the ghosts, report what they cannot show."""
+        scene = context.scene
+        if job is not None:
             ghosts.update(scene)
-        state = ghosts.readout()
+        if cancelled:
+            self.report({'WARNING'}, f"Bake {job.cancelled_message().lower()}; the rest is "
+                                     f"predicted as it is shown")
+        state = ghosts.readout(scene)
+        data = state["data"]
         if data is not None and str(data.period_source).startswith("estimated"):
-            self.report({'WARNING'}, f"no right-foot contacts on {action.name}: DeFT-Net uses a "
-                                     f"gait period of {data.period:.1f} frames {data.period_source}"
-                                     f"; detect or mark contacts for a better one")
-        for row, msg in state.get("messages", {}).items():
+            self.report({'WARNING'}, f"No right-foot contacts on {data.key.action}: DeFT-Net uses "
+                                     f"a gait period of {data.period:.1f} frames "
+                                     f"{data.period_source}; detect or mark contacts for a better one")
+        for row, msg in state["messages"].items():
             self.report({'WARNING'}, f"{ghosts.ROW_LABELS.get(row, row)}: {msg}")
         return {'FINISHED'}
 
@@ -267,21 +265,22 @@ class DEFTNET_OT_clear_ghosts(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class DEFTNET_OT_bake_predictions(_ArmatureActionOperator, bpy.types.Operator):
-    """Predict every frame of the action now (in batches), so ghosts update instantly"""
+class DEFTNET_OT_bake_predictions(JobOperator, _ArmatureActionOperator, bpy.types.Operator):
+    """Predict every frame of the action now, chunk by chunk (Esc cancels), so ghosts update instantly"""
     bl_idname = "deftnet.bake_predictions"
     bl_label = "Bake Predictions"
 
     def run(self, context, obj, action):
-        wm = context.window_manager
-        wm.progress_begin(0.0, 1.0)
-        try:
-            count = ghosts.bake(context.scene, obj, progress=wm.progress_update)
-        finally:
-            wm.progress_end()
-        self.report({'INFO'}, f"{count} predictions baked for {action.name}")
+        return self.run_job(context, ghosts.bake_job(context.scene, obj))   # modal under a window
+
+    def finish(self, context, job, cancelled):
+        """Refresh the ghosts with what is baked and report it."""
         if context.scene.deftnet.ghosts.enabled:
             ghosts.update(context.scene)
+        if cancelled:
+            self.report({'WARNING'}, job.cancelled_message())
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"{job.total} predictions baked for {job.forecast.key.action}")
         return {'FINISHED'}
 
 
@@ -306,13 +305,9 @@ class DEFTNET_OT_render_grid(_ArmatureActionOperator, bpy.types.Operator):
     def run(self, context, obj, action):
         path = bpy.path.abspath(self.filepath)
         frames = render.parse_frames(self.frames)
-        wm = context.window_manager
-        wm.progress_begin(0.0, 1.0)
-        try:
+        with progress(context, label=self.bl_label) as step:
             result = render.render_grid(obj, action, path, rows=self.rows, frames=frames,
-                                        progress=wm.progress_update)
-        finally:
-            wm.progress_end()
+                                        progress=step)
         self.report({'INFO'}, f"grid of {len(result.rows)} x {len(result.frames)} written to "
                               f"{result.path}")
         return {'FINISHED'}
