@@ -164,7 +164,8 @@ def test_cache_keys_drop_what_is_stale(service):
     other = service.forecast(key(owner="Other", action="run"), motion)
     assert service.actions() == {"walk", "run"}
     service.invalidate("walk")
-    assert service.actions() == {"run"} and service.cached(key(owner="Other", action="run")) is other
+    assert service.actions() == {"run"}
+    assert service.cached(key(owner="Other", action="run")) is other
     remapped = key()._replace(mapping=(("hips", "pelvis"),))
     assert service.forecast(remapped, motion) is not moved
 

@@ -111,7 +111,8 @@ def test_ghost_vertices_equal_predictor_output_in_world(any_walker, baked):
         t = frame + k * data.fps / 25.0
         lo = int(np.floor(t))
         w = t - lo
-        truth = (1 - w) * blender_joints(arm, lo, mapping) + w * blender_joints(arm, lo + 1, mapping)
+        truth = (1 - w) * blender_joints(arm, lo, mapping) + \
+            w * blender_joints(arm, lo + 1, mapping)
         scene.frame_set(frame)
         v, _ = world_verts(f"ground_truth:{k}")
         np.testing.assert_allclose(v[:J], truth, atol=1e-3 * data.height)
@@ -387,7 +388,7 @@ def test_modal_bake_cancelled_after_chunks_keeps_the_cache_consistent(walker):
     data = _cached(arm)
     data.baked["deftnet"][:] = np.nan                  # only what the job bakes
     data.baked["histrep"][:] = np.nan
-    scene.frame_set(5)                                 # ghosts refreshed after the job predict nothing
+    scene.frame_set(5)                                 # the refresh after the job predicts nothing
     log = []
     op = _driven(operators.DEFTNET_OT_bake_predictions, log)
     job = ghosts.bake_job(scene, arm)
@@ -445,6 +446,11 @@ def test_modal_bake_runs_to_the_end_and_stops_when_the_action_changes(walker):
     assert op.modal(bpy.context, SimpleNamespace(type='TIMER')) == {'CANCELLED'}
     assert log and log[0][0] == {'ERROR'} and "changed during the bake" in log[0][1]
     assert _cached(arm) is None or _cached(arm).baked_fraction("histrep") == 0.0
+    # Blender ends a running job itself (a file is loaded): its timer goes with it
+    op._begin(bpy.context, ghosts.bake_job(scene, arm))
+    assert op._timer is not None
+    op.cancel(bpy.context)
+    assert op._timer is None
 
 
 def test_show_ghosts_bakes_through_the_job_and_reports_a_cancel(walker):
@@ -460,7 +466,8 @@ def test_show_ghosts_bakes_through_the_job_and_reports_a_cancel(walker):
     op._begin(bpy.context, ghosts.bake_job(scene, arm))
     op.modal(bpy.context, SimpleNamespace(type='TIMER'))
     assert op.modal(bpy.context, SimpleNamespace(type='RIGHTMOUSE')) == {'FINISHED'}
-    assert log[0][0] == {'WARNING'} and log[0][1].startswith(f"Bake cancelled after {BAKE_CHUNK} of ")
+    assert log[0][0] == {'WARNING'}
+    assert log[0][1].startswith(f"Bake cancelled after {BAKE_CHUNK} of ")
     assert not ghosts.ghost_objects(scene)["deftnet:4"].hide_viewport   # still shown
 
 
@@ -489,7 +496,8 @@ def test_each_scene_keeps_its_own_readout_until_a_file_loads(walker):
     other.deftnet.ghosts.show_histrep = False
     ghosts.future_poses(other, 130)
     assert ghosts.readout(scene)["frame"] == 100 and ghosts.readout()["frame"] == 100
-    assert ghosts.readout(other)["frame"] == 130 and set(ghosts.readout(other)["errors"]) == {"deftnet"}
+    assert ghosts.readout(other)["frame"] == 130
+    assert set(ghosts.readout(other)["errors"]) == {"deftnet"}
     assert set(ghosts.readout(scene)["errors"]) == set(ghosts.MODELS)
     ghosts._on_render_start(other)                     # what render_init runs for a render
     assert ghosts._view(other).rendering and not ghosts._view(scene).rendering

@@ -248,7 +248,8 @@ class DEFTNET_OT_show_ghosts(JobOperator, _ArmatureActionOperator, bpy.types.Ope
         if data is not None and str(data.period_source).startswith("estimated"):
             self.report({'WARNING'}, f"No right-foot contacts on {data.key.action}: DeFT-Net uses "
                                      f"a gait period of {data.period:.1f} frames "
-                                     f"{data.period_source}; detect or mark contacts for a better one")
+                                     f"{data.period_source}; detect or mark contacts for a better "
+                                     f"one")
         for row, msg in state["messages"].items():
             self.report({'WARNING'}, f"{ghosts.ROW_LABELS.get(row, row)}: {msg}")
         return {'FINISHED'}
@@ -266,7 +267,7 @@ class DEFTNET_OT_clear_ghosts(bpy.types.Operator):
 
 
 class DEFTNET_OT_bake_predictions(JobOperator, _ArmatureActionOperator, bpy.types.Operator):
-    """Predict every frame of the action now, chunk by chunk (Esc cancels), so ghosts update instantly"""
+    """Predict every frame of the action in chunks (Esc cancels), so ghosts update instantly"""
     bl_idname = "deftnet.bake_predictions"
     bl_label = "Bake Predictions"
 

@@ -93,8 +93,10 @@ class JobOperator:
             return {'PASS_THROUGH'}
         try:
             more = self._job.step()
-        except DeftNetError as err:
+        except Exception as err:                       # never leave the timer running
             self._end(context)
+            if not isinstance(err, DeftNetError):
+                raise
             self.report({'ERROR'}, str(err))
             return {'CANCELLED'}
         self._bar.update(self._job.done)
