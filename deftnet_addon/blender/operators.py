@@ -7,16 +7,12 @@ import numpy as np
 
 from ..core import rig_presets
 from ..core.contacts import DOUBTFUL_BELOW, ContactError
-from ..core.errors import DeftNetError
+from ..core.errors import DeftNetError, sentence
 from . import anim_io, ghosts, markers, nla_time, pipeline, render
+from .progress import JobOperator, progress
 from .properties import RetimeSettings
 
 FOOT_ITEMS = (('R', "Right", "Right foot"), ('L', "Left", "Left foot"))
-
-
-def _sentence(message: str) -> str:
-    """``message`` as a report: its first letter capitalised."""
-    return message[:1].upper() + message[1:]
 
 
 class _ArmatureOperator:
@@ -47,7 +43,7 @@ class _ArmatureOperator:
         try:
             return self.run(context, *self.targets(context))
         except DeftNetError as err:
-            self.report({'ERROR'}, _sentence(str(err)))
+            self.report({'ERROR'}, sentence(str(err)))
             return {'CANCELLED'}
 
 
@@ -62,7 +58,7 @@ class _ArmatureActionOperator(_ArmatureOperator):
             try:
                 anim_io.armature_action(obj)
             except anim_io.AnimIOError as err:
-                return _sentence(str(err))
+                return sentence(str(err))
         return problem
 
     def targets(self, context):
@@ -151,7 +147,7 @@ class DEFTNET_OT_mark_contact(_ContactsOperator, bpy.types.Operator):
                                f"{first}-{last}")
         existing = markers.get_contacts(action)
         if frame in existing:
-            self.report({'WARNING'}, _sentence(f"{_at_frame(obj, frame)} is already a contact"))
+            self.report({'WARNING'}, sentence(f"{_at_frame(obj, frame)} is already a contact"))
             return {'CANCELLED'}
         markers.set_contacts(action, list(existing) + [frame])
         self.report({'INFO'}, f"Contact marked at {_at_frame(obj, frame)}")
@@ -197,12 +193,8 @@ class DEFTNET_OT_detect_contacts(_ContactsOperator, bpy.types.Operator):
     bl_label = "Detect Contacts"
 
     def run(self, context, obj, action):
-        wm = context.window_manager
-        wm.progress_begin(0, 1)
-        try:
+        with progress(context, label=self.bl_label):
             found = pipeline.detect_feet(obj, action)
-        finally:
-            wm.progress_end()
         if len(found["R"].frames) == 0:
             raise ContactError("no right-foot contacts found; mark them by hand")
         for side in markers.PREFIXES:
@@ -242,15 +234,11 @@ class DEFTNET_OT_retime(RetimeSettings, _ArmatureActionOperator, bpy.types.Opera
         return self.execute(context)
 
     def run(self, context, obj, action):
-        wm = context.window_manager
-        wm.progress_begin(0.0, 1.0)
-        try:
+        with progress(context, label=self.bl_label) as step:
             new_action, slot, result = pipeline.retime(
                 obj, action, self.period_mode, period=self.period, bpm=self.bpm,
                 beats_per_cycle=self.beats_per_cycle, in_place=self.in_place, loop=self.loop,
-                progress=wm.progress_update)
-        finally:
-            wm.progress_end()
+                progress=step)
         left_tweak = pipeline.show_result(obj, context.scene, new_action, slot, result, self.loop)
         self.report({'INFO'}, f"{new_action.name}: {len(result.contacts) - 1} cycles of "
                               f"{result.period:.3g} frames"
@@ -258,7 +246,7 @@ class DEFTNET_OT_retime(RetimeSettings, _ArmatureActionOperator, bpy.types.Opera
         return {'FINISHED'}
 
 
-class DEFTNET_OT_show_ghosts(_ArmatureActionOperator, bpy.types.Operator):
+class DEFTNET_OT_show_ghosts(JobOperator, _ArmatureActionOperator, bpy.types.Operator):
     """Show each model's predicted future and the real future as ghosts that follow the playhead"""
     bl_idname = "deftnet.show_ghosts"
     bl_label = "Show Ghosts"
@@ -267,22 +255,28 @@ class DEFTNET_OT_show_ghosts(_ArmatureActionOperator, bpy.types.Operator):
     def run(self, context, obj, action):
         scene = context.scene
         ghosts.show(scene, obj)
-        data = ghosts.readout().get("data")
+        data = ghosts.readout(scene)["data"]
         if scene.deftnet.ghosts.bake_on_show and data is not None \
                 and len(data.positions) <= ghosts.AUTO_BAKE_FRAMES:
-            wm = context.window_manager
-            wm.progress_begin(0.0, 1.0)
-            try:
-                ghosts.bake(scene, obj, progress=wm.progress_update)
-            finally:
-                wm.progress_end()
+            return self.run_job(context, ghosts.bake_job(scene, obj))   # modal under a window
+        return self.finish(context, None, False)
+
+    def finish(self, context, job, cancelled):
+        """After the bake (if any): refresh the ghosts, report what they cannot show."""
+        scene = context.scene
+        if job is not None:
             ghosts.update(scene)
-        state = ghosts.readout()
+        if cancelled:
+            self.report({'WARNING'}, f"Bake {job.cancelled_message().lower()}; the rest is "
+                                     f"predicted as it is shown")
+        state = ghosts.readout(scene)
+        data = state["data"]
         if data is not None and str(data.period_source).startswith("estimated"):
-            self.report({'WARNING'}, f"no right-foot contacts on {action.name}: DeFT-Net uses a "
-                                     f"gait period of {data.period:.1f} frames {data.period_source}"
-                                     f"; detect or mark contacts for a better one")
-        for row, msg in state.get("messages", {}).items():
+            self.report({'WARNING'}, f"No right-foot contacts on {data.key.action}: DeFT-Net uses "
+                                     f"a gait period of {data.period:.1f} frames "
+                                     f"{data.period_source}; detect or mark contacts for a better "
+                                     f"one")
+        for row, msg in state["messages"].items():
             self.report({'WARNING'}, f"{ghosts.ROW_LABELS.get(row, row)}: {msg}")
         return {'FINISHED'}
 
@@ -298,21 +292,22 @@ class DEFTNET_OT_clear_ghosts(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class DEFTNET_OT_bake_predictions(_ArmatureActionOperator, bpy.types.Operator):
-    """Predict every frame of the action now (in batches), so ghosts update instantly"""
+class DEFTNET_OT_bake_predictions(JobOperator, _ArmatureActionOperator, bpy.types.Operator):
+    """Predict every frame of the action in chunks (Esc cancels), so ghosts update instantly"""
     bl_idname = "deftnet.bake_predictions"
     bl_label = "Bake Predictions"
 
     def run(self, context, obj, action):
-        wm = context.window_manager
-        wm.progress_begin(0.0, 1.0)
-        try:
-            count = ghosts.bake(context.scene, obj, progress=wm.progress_update)
-        finally:
-            wm.progress_end()
-        self.report({'INFO'}, f"{count} predictions baked for {action.name}")
+        return self.run_job(context, ghosts.bake_job(context.scene, obj))   # modal under a window
+
+    def finish(self, context, job, cancelled):
+        """Refresh the ghosts with what is baked and report it."""
         if context.scene.deftnet.ghosts.enabled:
             ghosts.update(context.scene)
+        if cancelled:
+            self.report({'WARNING'}, job.cancelled_message())
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"{job.total} predictions baked for {job.forecast.key.action}")
         return {'FINISHED'}
 
 
@@ -340,13 +335,9 @@ class DEFTNET_OT_render_grid(_ArmatureActionOperator, bpy.types.Operator):
         frames = render.parse_frames(self.frames)
         if frames is not None:
             frames = [nla_time.nearest_action_frame(obj, f) for f in frames]
-        wm = context.window_manager
-        wm.progress_begin(0.0, 1.0)
-        try:
+        with progress(context, label=self.bl_label) as step:
             result = render.render_grid(obj, action, path, rows=self.rows, frames=frames,
-                                        progress=wm.progress_update)
-        finally:
-            wm.progress_end()
+                                        progress=step)
         self.report({'INFO'}, f"Grid of {len(result.rows)} x {len(result.frames)} written to "
                               f"{result.path}")
         return {'FINISHED'}

@@ -42,6 +42,7 @@ TEXT_COLOR = (0.05, 0.05, 0.05)
 FUTURE_STEPS = (1, 5, 10, 15, 20, 25)
 _J = {n: i for i, n in enumerate(CANONICAL_JOINTS)}
 RowCells = Dict[str, Tuple[np.ndarray, np.ndarray]]    # {row: (poses (C, J, 3), contacts (C,))}
+_FACES = preview.stick_topology(CANONICAL_PARENTS)[2]
 
 
 class GridError(DeftNetError, ValueError):
@@ -182,8 +183,7 @@ def _forecasts(clip, models, frames, start, lo, hi):
     """``(frames, start, {model: (poses, no contacts)}, {model: MPJPE (C,) mm})`` of the
     forecast rows; frames default to 1-25 model steps after ``start``."""
     fps = clip.motion.fps
-    predictor = ghosts.get_predictor(ghosts._threads())
-    data = ghosts.ActionData(clip.obj, clip.action, predictor, clip.mapping)
+    data = ghosts.forecast(clip.obj, clip.action, clip.mapping)     # the ghosts' cached forecast
     start = _forecast_start(clip, data, models, frames, start, lo, hi)
     if frames is None:
         frames = sorted({start + int(round(k * fps / data.model_fps)) for k in FUTURE_STEPS})
@@ -196,7 +196,7 @@ def _forecasts(clip, models, frames, start, lo, hi):
     t = (np.asarray(frames, float) - start) * data.model_fps / fps
     cells, errors = {}, {}
     for model in models:
-        fut = data.prediction(predictor, model, start - data.first)
+        fut = data.prediction(model, start - data.first)
         if fut is None:
             raise GridError(data.failed.get(model, f"{model} cannot predict at {start}"))
         seq = np.concatenate((clip.base[start - clip.first][None], fut), axis=0)  # offset 0 = now
@@ -316,7 +316,7 @@ def _add_rows(scene, layout, rows, frames, cells, errors):
                                          rotation, layout.cell_origins(r))
         verts = preview.stick_vertices(placed, CANONICAL_PARENTS, layout.bone_radius)
         for c, frame in enumerate(frames):
-            _mesh_object(scene, f"{row} {frame}", verts[c], ghosts.TOPOLOGY[2], COLORS[row])
+            _mesh_object(scene, f"{row} {frame}", verts[c], _FACES, COLORS[row])
             if row in errors and np.isfinite(errors[row][c]):
                 _text(scene, f"error {row} {frame}", f"MPJPE {errors[row][c]:.0f} mm",
                       layout.error_note(r, c), COLORS[row])

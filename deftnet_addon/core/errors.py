@@ -9,3 +9,8 @@ bug and keeps its traceback.
 
 class DeftNetError(Exception):
     """A user-facing error: its message is one line that says what to change."""
+
+
+def sentence(message: str) -> str:
+    """``message`` (an error's lower-case text) as a report: its first letter capitalised."""
+    return message[:1].upper() + message[1:]
