@@ -123,3 +123,33 @@ def test_grid_columns_are_typed_in_scene_frames(walker, monkeypatch, tmp_path):
     assert bpy.ops.deftnet.render_grid('EXEC_DEFAULT', filepath=str(tmp_path / "grid.png"),
                                        rows="original", frames="50,60,71") == {'FINISHED'}
     assert seen == {"action": walker.animation_data.action, "frames": [16, 21, 27]}
+
+
+def test_ghosts_show_the_action_frame_the_tweaked_strip_plays(walker):
+    from ghost_fixtures import predictor
+    ghosts = installed("blender.ghosts")
+    scene = bpy.context.scene
+    predictor()
+    ghosts.invalidate()
+    scene.deftnet.ghosts.bake_on_show = False
+    try:
+        scene.frame_set(60)
+        assert bpy.ops.deftnet.show_ghosts() == {'FINISHED'}
+        plain = ghosts.future_poses(scene)
+        assert plain.frame == 60
+        tweak_in_strip(walker)
+        scene.frame_set(int(scene_frame(60)))                     # scene 138 plays action 60
+        assert ghosts.update(scene)
+        shown = ghosts.future_poses(scene)
+        assert shown.frame == 60 and ghosts.readout(scene)["frame"] == 60
+        assert plain.poses["ground_truth"] is not None
+        for row, poses in plain.poses.items():
+            if poses is None:                    # a model whose history is too short here
+                assert shown.poses[row] is None
+            else:
+                np.testing.assert_allclose(shown.poses[row], poses)
+        scene.frame_set(int(scene_frame(60)) + 1)                 # half-way to action 61
+        assert ghosts.future_poses(scene).frame == 61
+    finally:
+        ghosts.clear(scene)
+        ghosts.set_predictor(None)
