@@ -206,26 +206,6 @@ def test_folder_input(empty_scene, tmp_path):
     assert sorted(os.listdir(tmp_path / "out")) == ["dance_step.blend", "metarig_walk.blend"]
 
 
-@pytest.mark.parametrize("args,message", [
-    (["--period", "1.5"], "period must be at least 2 frames"),
-    (["--bpm", "0"], "tempo must be above 0 BPM"),
-    (["--bpm", "-120"], "tempo must be above 0 BPM"),
-    (["--contacts", "40"], "need at least two contacts"),
-    (["--contacts", "68,37,94"], "strictly increasing"),
-    (["--contacts", "37,5000"], "inside the action"),
-    (["--armature", "Nobody"], "no armature named 'Nobody'"),
-    (["--detect", "--foot", "no_such_bone"], "'no_such_bone' not found"),
-])
-def test_bad_values_fail_the_input_with_one_clear_line(empty_scene, tmp_path, args, message):
-    code, report, out = run_batch(tmp_path, os.path.join(SAMPLE_RIGS, "metarig_walk.blend"),
-                                  "--output-dir", tmp_path / "out", *args)
-    assert code == 1, out
-    (entry,) = report["results"]
-    assert not entry["ok"] and message in entry["error"], entry["error"]
-    assert "[1/1] metarig_walk.blend ... FAILED: " in out and message in out
-    assert not os.listdir(tmp_path / "out")
-
-
 @pytest.mark.parametrize("args", [
     [],                                                        # no input, no --output-dir
     ["x.bvh"],                                                 # no --output-dir

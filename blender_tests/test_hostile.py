@@ -349,8 +349,14 @@ def test_nan_keys_name_the_bone(hostile, bad_batch):
     (["--bpm", "120", "--beats-per-cycle", "0"], "beats per cycle must be above 0"),
     (["--contacts", "5"], "at least two contacts"),
     (["--contacts", "5,100000"], "inside the action's frames"),
+    (["--period", "1.5"], "period must be at least 2 frames"),
+    (["--bpm", "0"], "tempo must be above 0 BPM"),
+    (["--bpm", "-120"], "tempo must be above 0 BPM"),
+    (["--contacts", "68,37,94"], "strictly increasing"),
+    (["--armature", "Nobody"], "no armature named 'Nobody'"),
+    (["--detect", "--foot", "no_such_bone"], "'no_such_bone' not found"),
 ])
-def test_out_of_range_settings_fail_fast_in_one_line(tmp_path, args, expect):
+def test_bad_settings_fail_the_input_in_one_line(tmp_path, args, expect):
     with unchanged(RIG):
         code, out = run("batch_retime.py", RIG, "--output-dir", tmp_path / "out", *args,
                         tmp=tmp_path)

@@ -158,6 +158,45 @@ def armature_actions(obj: "bpy.types.Object") -> "list[bpy.types.Action]":
     return found
 
 
+def _sample_channels(obj, curves, names, frames):
+    """``(values, animated)``: every transform channel of the bones ``names`` at ``frames``
+    ({property: (F, B, n)}, the pose's static value where the action keys nothing) and
+    {bone: keyed properties}."""
+    index = {n: i for i, n in enumerate(names)}
+    pose = obj.pose.bones
+    values = {}
+    for prop in _CHANNELS:
+        static = np.array([list(getattr(pose[n], prop)) for n in names], dtype=np.float64)
+        values[prop] = np.broadcast_to(static, (len(frames),) + static.shape).copy()
+    animated = {}
+    for fc in curves:
+        m = _PATH.match(fc.data_path)
+        if not m:
+            continue
+        bone, prop = bpy.utils.unescape_identifier(m.group(1)), m.group(2)
+        if bone not in index or prop not in _CHANNELS or fc.array_index >= _CHANNELS[prop]:
+            continue
+        values[prop][:, index[bone], fc.array_index] = sample_fcurve(fc, frames)
+        animated.setdefault(bone, set()).add(prop)
+    return values, animated
+
+
+def _rotations(pose, names, values):
+    """Quaternions (F, B, 4) of the bones ``names`` from the sampled channels of each bone's
+    rotation mode."""
+    rotations = np.empty(values["location"].shape[:2] + (4,))
+    for i, name in enumerate(names):
+        mode = pose[name].rotation_mode
+        if mode == 'QUATERNION':
+            rotations[:, i] = quat.normalize(values["rotation_quaternion"][:, i])
+        elif mode == 'AXIS_ANGLE':
+            aa = values["rotation_axis_angle"][:, i]
+            rotations[:, i] = quat.from_axis_angle(aa[:, 1:], aa[:, 0])
+        else:
+            rotations[:, i] = quat.from_euler(values["rotation_euler"][:, i], mode)
+    return rotations
+
+
 def read_motion(obj: "bpy.types.Object | None", action: "bpy.types.Action | None" = None,
                 frame_range: tuple[int, int] | None = None) -> tuple[Motion, dict[str, set[str]]]:
     """Sample ``action`` (default: the active one) on ``obj`` into a Motion at every frame.
@@ -179,33 +218,9 @@ def read_motion(obj: "bpy.types.Object | None", action: "bpy.types.Action | None
     bones = _ordered_bones(obj)
     names = [b.name for b in bones]
     index = {n: i for i, n in enumerate(names)}
-    pose = obj.pose.bones
-    nf, nb = len(frames), len(bones)
-    static = {prop: np.array([list(getattr(pose[n], prop)) for n in names], dtype=np.float64)
-              for prop in _CHANNELS}
-    values = {prop: np.broadcast_to(static[prop], (nf,) + static[prop].shape).copy()
-              for prop in _CHANNELS}
-    animated = {}
-    for fc in curves:
-        m = _PATH.match(fc.data_path)
-        if not m:
-            continue
-        bone, prop = bpy.utils.unescape_identifier(m.group(1)), m.group(2)
-        if bone not in index or prop not in _CHANNELS or fc.array_index >= _CHANNELS[prop]:
-            continue
-        values[prop][:, index[bone], fc.array_index] = sample_fcurve(fc, frames)
-        animated.setdefault(bone, set()).add(prop)
+    values, animated = _sample_channels(obj, curves, names, frames)
     check_finite({p: values[p] for b in animated.values() for p in b}, names, frames, what)
-    rotations = np.empty((nf, nb, 4))
-    for i, name in enumerate(names):
-        mode = pose[name].rotation_mode
-        if mode == 'QUATERNION':
-            rotations[:, i] = quat.normalize(values["rotation_quaternion"][:, i])
-        elif mode == 'AXIS_ANGLE':
-            aa = values["rotation_axis_angle"][:, i]
-            rotations[:, i] = quat.from_axis_angle(aa[:, 1:], aa[:, 0])
-        else:
-            rotations[:, i] = quat.from_euler(values["rotation_euler"][:, i], mode)
+    rotations = _rotations(obj.pose.bones, names, values)
     motion = Motion(
         fps=scene_fps(bpy.context.scene), bone_names=names,
         parents=np.array([index[b.parent.name] if b.parent else -1 for b in bones]),

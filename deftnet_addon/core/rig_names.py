@@ -25,24 +25,23 @@ _EXTRA_TOKENS = {
     "face", "facial", "hair", "breast", "ribs", "weapon", "prop", "attach", "socket", "heel",
     "bigtoe", "smalltoe", "big", "small", "vis", "ponytail", "skirt", "cape", "tail",
     "metatarsals", "metatarsal", "rot", "offset", "upperjaw", "lowerjaw"}
-# (role, pattern on the joined role tokens) in priority order; "sided" roles need a side token
-_LIMB_ROLES = (
-    ("clavicle", re.compile(r"clavicle|collar")),
-    ("elbow", re.compile(r"forearm|lowerarm|loarm|elbow")),
-    ("shoulder", re.compile(r"upperarm|uparm|shldr|humerus|arm")),
-    ("wrist", re.compile(r"hand|wrist")),
-    ("hip", re.compile(r"thigh|upleg|upperleg|femur|^hip$")),
-    ("toe", re.compile(r"toe|ball")),
-    ("ankle", re.compile(r"foot|ankle")),
-    ("knee", re.compile(r"shin|calf|knee|lowerleg|loleg|^leg$")),
-)
-_CENTRE_ROLES = (
-    ("neck", re.compile(r"neck")),
-    ("head", re.compile(r"^head")),
-    ("chest", re.compile(r"chest|thorax|upperback")),
-    ("spine", re.compile(r"lowerback|abdomen|waist")),
-    ("hips", re.compile(r"pelvis|hips|^hip$")),
-)
+# (role, sided, pattern on the joined role tokens) in priority order: a name with a side token
+# takes the first sided role whose pattern matches, a name without one the first centre role
+_ROLES = tuple((role, sided, re.compile(pattern)) for role, sided, pattern in (
+    ("clavicle", True, r"clavicle|collar"),
+    ("elbow", True, r"forearm|lowerarm|loarm|elbow"),
+    ("shoulder", True, r"upperarm|uparm|shldr|humerus|arm"),
+    ("wrist", True, r"hand|wrist"),
+    ("hip", True, r"thigh|upleg|upperleg|femur|^hip$"),
+    ("toe", True, r"toe|ball"),
+    ("ankle", True, r"foot|ankle"),
+    ("knee", True, r"shin|calf|knee|lowerleg|loleg|^leg$"),
+    ("neck", False, r"neck"),
+    ("head", False, r"^head"),
+    ("chest", False, r"chest|thorax|upperback"),
+    ("spine", False, r"lowerback|abdomen|waist"),
+    ("hips", False, r"pelvis|hips|^hip$"),
+))
 
 
 @dataclass(frozen=True)
@@ -83,11 +82,8 @@ def name_info(name: str) -> NameInfo:
     side, words = _side_and_words(tokens)
     words = [w for w in words if not w.isdigit()]
     joined = "".join(words)
-    role = None
-    for candidate, pattern in (_LIMB_ROLES if side else _CENTRE_ROLES):
-        if pattern.search(joined):
-            role = candidate
-            break
+    role = next((candidate for candidate, sided, pattern in _ROLES
+                 if sided == bool(side) and pattern.search(joined)), None)
     # a "twist" neck is the neck itself on some rigs (Reallusion's NeckTwist01)
     extra = (any(w in _EXTRA_TOKENS for w in words) and role != "neck") \
         or name.upper().startswith("MCH-")
