@@ -30,8 +30,28 @@ class GraphConv(nn.Module):
         return torch.matmul(self.att, torch.matmul(x, self.weight)) + self.bias
 
 
+class ShardDropout(nn.Dropout):
+    """nn.Dropout that, given ``shard = (first, total)`` (one rank's rows of a global batch
+    of ``total`` windows), draws the mask of the whole global batch and keeps its own rows:
+    the masks one process would draw for that batch with the same RNG state (data-parallel
+    training, see :func:`shard_layers`). ``shard`` None: plain nn.Dropout."""
+
+    shard = None
+
+    def forward(self, x):
+        if self.shard is None or not self.training or self.p == 0.0:
+            return super().forward(x)
+        first, total = self.shard
+        noise = torch.empty((total,) + tuple(x.shape[1:]), dtype=x.dtype, device=x.device)
+        noise = noise.bernoulli_(1.0 - self.p)[first:first + x.shape[0]]
+        return x * noise.div_(1.0 - self.p)
+
+
 class _BN(nn.Module):
-    """BatchNorm1d over node x channel after flattening."""
+    """BatchNorm1d over node x channel after flattening; with ``sync`` set (data-parallel
+    training) the batch statistics are those of the global batch (:func:`_global_batch_norm`)."""
+
+    sync = False
 
     def __init__(self, nodes, features):
         super().__init__()
@@ -39,7 +59,60 @@ class _BN(nn.Module):
 
     def forward(self, x):
         b, n, f = x.shape
-        return self.bn(x.reshape(b, n * f)).reshape(b, n, f)
+        flat = x.reshape(b, n * f)
+        y = _global_batch_norm(self.bn, flat) if self.sync and self.training else self.bn(flat)
+        return y.reshape(b, n, f)
+
+
+class _SumOverRanks(torch.autograd.Function):
+    """The sum of a tensor over all ranks, whose gradient is the sum of the ranks' gradients."""
+
+    @staticmethod
+    def forward(ctx, t):
+        import torch.distributed as dist
+        t = t.clone()
+        dist.all_reduce(t)
+        return t
+
+    @staticmethod
+    def backward(ctx, grad):
+        import torch.distributed as dist
+        grad = grad.clone()
+        dist.all_reduce(grad)
+        return grad
+
+
+def _global_batch_norm(bn, x):
+    """Training-mode ``bn(x)`` with the mean and variance of the rows of every rank (an
+    autograd all-reduce of float64 sums, so the backward pass is the global batch's too);
+    running statistics updated as nn.BatchNorm1d does (unbiased variance)."""
+    c = x.shape[1]
+    x64 = x.double()
+    local = torch.cat((x64.sum(0), (x64 * x64).sum(0),
+                       torch.full((1,), float(x.shape[0]), dtype=torch.float64, device=x.device)))
+    stats = _SumOverRanks.apply(local)
+    count = stats[-1]
+    mean = stats[:c] / count
+    var = (stats[c:2 * c] / count - mean * mean).clamp_min(0.0)
+    with torch.no_grad():
+        bn.num_batches_tracked += 1
+        m = bn.momentum if bn.momentum is not None else 1.0 / float(bn.num_batches_tracked)
+        bn.running_mean.mul_(1.0 - m).add_(m * mean.to(x.dtype))
+        bn.running_var.mul_(1.0 - m).add_(m * (var * count / (count - 1)).to(x.dtype))
+    scale = bn.weight / torch.sqrt(var.to(x.dtype) + bn.eps)
+    return (x - mean.to(x.dtype)) * scale + bn.bias
+
+
+def shard_layers(model, first=None, total=None):
+    """Prepare ``model`` for one rank's part of a global batch: rows ``first`` ..
+    of ``total`` (None: one process, the layers as nn.Dropout / nn.BatchNorm1d). Dropout then
+    draws the global batch's masks and batch norm uses its statistics, so that data-parallel
+    training matches one process on the same global batch and seed."""
+    for layer in model.modules():
+        if isinstance(layer, ShardDropout):
+            layer.shard = None if total is None else (first, total)
+        elif isinstance(layer, _BN):
+            layer.sync = total is not None
 
 
 class GCBlock(nn.Module):
@@ -47,7 +120,7 @@ class GCBlock(nn.Module):
         super().__init__()
         self.gc1, self.bn1 = GraphConv(features, features, nodes), _BN(nodes, features)
         self.gc2, self.bn2 = GraphConv(features, features, nodes), _BN(nodes, features)
-        self.drop = nn.Dropout(p_dropout)
+        self.drop = ShardDropout(p_dropout)
 
     def forward(self, x):
         y = self.drop(torch.tanh(self.bn1(self.gc1(x))))
@@ -61,7 +134,7 @@ class GCN(nn.Module):
         self.gc1, self.bn1 = GraphConv(fin, hidden, nodes), _BN(nodes, hidden)
         self.blocks = nn.ModuleList(GCBlock(hidden, nodes, p_dropout) for _ in range(stages))
         self.gc7 = GraphConv(hidden, fin, nodes)
-        self.drop = nn.Dropout(p_dropout)
+        self.drop = ShardDropout(p_dropout)
 
     def forward(self, x):
         y = self.drop(torch.tanh(self.bn1(self.gc1(x))))

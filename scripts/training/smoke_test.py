@@ -8,13 +8,18 @@ from PyTorch by 1e-3 mm or more), runs them through the add-on's Predictor and c
 a DeFT-Net widened from the HistRep checkpoint (``--init``) reproduces HistRep. Then the
 same with ``--format h36m`` on files it writes in the Human3.6M exp-map layout (S11 train,
 S1 validation, S5 test, with an anchor CSV), and scripts/evaluate.py --format h36m on the
-exported 22-joint models, which must report the paper's 32-joint metric. Exits non-zero on
-any failure.
+exported 22-joint models, which must report the paper's 32-joint metric. Last,
+``torchrun --standalone --nproc_per_node 2`` (gloo, CPU) trains HistRep for a few steps and
+must give the weights of one process on the same global batch and seed, with the checkpoint
+and the ONNX written by rank 0 alone; a global batch not divisible by 2 is refused in one line.
+Exits non-zero on any failure.
 """
 import argparse
 import importlib.util
 import json
 import os
+import re
+import subprocess
 import sys
 import tempfile
 import traceback
@@ -172,6 +177,114 @@ def untrusted_checkpoint_refused():
     return "an unsafe checkpoint is refused without running its code"
 
 
+# DDP parity: one epoch over 21 of the clip's 168 windows (stride 8) in 4 steps of 6, 6, 6
+# and 3 windows (the last shared 1 + 2 by the ranks), so the checkpoint holds the final
+# weights and an uneven share of a last batch is exercised.
+DDP = ["--model", "histrep", "--train-files", TRAIN, "--val-files", VAL, "--epochs", "1",
+       "--stride", "8", "--batch", "6", "--d-model", "32", "--num-stage", "1",
+       "--threads", "1"]
+# Tolerance. Both runs are float32 from the same seeded start; they differ in reduction order
+# (each rank sums its share's gradients, DDP all-reduces the two sums; batch-norm statistics
+# from all-reduced float64 sums instead of the native kernel), ~1e-7 relative in a gradient.
+# Adam divides each step by sqrt(v), so near-zero gradient components turn that into a
+# larger fraction of a step: a parameter may differ by at most 5% of the largest distance
+# training moved any parameter (4 steps of lr 5e-5: 2e-4), measured ~4e-6; with dropout not
+# sharded the runs differ by ~3e-4. The GraphConv biases feeding a batch norm (gc1, gc2)
+# are left out: the norm cancels them, their gradient is rounding noise in both runs and Adam
+# steps on it; the running means that carry them get the same absolute bound as the
+# parameters (measured ~5e-6), the large first-layer statistics a relative 1e-4 (~1e-6).
+DDP_MOVED_FRACTION, DDP_BUFFER_RTOL = 0.05, 1e-4
+RECORDER = """import os, runpy, sys, torch
+def record(what, real, path_arg):
+    def call(*a, **k):
+        with open(os.path.join(os.environ["DEFTNET_SMOKE_CALLS"], "rank" + os.environ["RANK"]),
+                  "a", encoding="utf-8") as fh:
+            fh.write(what + " " + os.path.basename(str(a[path_arg])) + "\\n")
+        return real(*a, **k)
+    return call
+torch.save = record("save", torch.save, 1)
+torch.onnx.export = record("onnx", torch.onnx.export, 2)
+sys.argv = [sys.argv[1]] + sys.argv[2:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+def torchrun(args, folder, nproc=2, timeout=300):
+    """``python -m torch.distributed.run --standalone`` of train.py on CPU processes (gloo),
+    torch.save and torch.onnx.export calls recorded per rank in ``folder``/calls/rankN."""
+    calls = os.path.join(folder, "calls")
+    os.makedirs(calls, exist_ok=True)
+    recorder = os.path.join(folder, "record_calls.py")
+    with open(recorder, "w", encoding="utf-8") as fh:
+        fh.write(RECORDER)
+    env = dict(os.environ, CUDA_VISIBLE_DEVICES="", OMP_NUM_THREADS="1",
+               DEFTNET_SMOKE_CALLS=calls)
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone",
+           "--nproc_per_node", str(nproc), recorder, os.path.join(HERE, "train.py")] + args
+    run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+    return run, calls
+
+
+def ddp_parity(data):
+    """torchrun (2 gloo ranks) and one process: the same weights for the same global batch."""
+    import torch
+    from models import load_checkpoint
+    folder = tempfile.mkdtemp(prefix="deftnet_smoke_ddp_")
+    one, two = os.path.join(folder, "single"), os.path.join(folder, "ddp")
+    single = train.main(DDP + ["--data", data, "--out", one])
+    run, calls = torchrun(DDP + ["--data", data, "--out", two], folder)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    with open(os.path.join(two, "models.json"), encoding="utf-8") as fh:
+        ddp = json.load(fh)["models"]["histrep"]["training"]
+    assert ddp["processes"] == 2 and single["processes"] == 1, (ddp, single)
+    assert ddp["epochs_run"] == single["epochs_run"] == 1
+    a = load_checkpoint(os.path.join(one, "histrep.pt"))["state_dict"]
+    b = load_checkpoint(os.path.join(two, "histrep.pt"))["state_dict"]
+    assert a.keys() == b.keys()
+    model = seeded_start(a)
+    cancelled = {k for k in a if re.search(r"\.gc[12]\.bias$", k)}
+    params = {k for k, _ in model.named_parameters()} - cancelled
+    start = model.state_dict()
+    moved = max(float((a[k] - start[k]).abs().max()) for k in params)
+    worst = max(float((a[k] - b[k]).abs().max()) for k in params)
+    assert worst <= DDP_MOVED_FRACTION * moved, (worst, moved)
+    for k in a.keys() - params - cancelled:
+        if a[k].is_floating_point():                              # running statistics
+            assert torch.allclose(a[k], b[k], rtol=DDP_BUFFER_RTOL,
+                                  atol=DDP_MOVED_FRACTION * moved), k
+        else:
+            assert torch.equal(a[k], b[k]), k                     # num_batches_tracked
+    dv = abs(ddp["val_mpjpe_mm"] - single["val_mpjpe_mm"])
+    assert dv < 1e-3, (ddp["val_mpjpe_mm"], single["val_mpjpe_mm"])
+    done = {r: open(os.path.join(calls, r), encoding="utf-8").read().split("\n")[:-1]
+            for r in os.listdir(calls)}
+    assert done == {"rank0": ["save histrep.pt", "onnx histrep.onnx"]}, done
+    assert sorted(f for f in os.listdir(two) if f.endswith(".pt")) == ["histrep.pt"]
+    assert run.stdout.count("epoch 1:") == 1, run.stdout
+    return (f"torchrun 2 gloo ranks = 1 process: weights max abs diff {worst:.1e} "
+            f"(training moved them {moved:.1e}), val {ddp['val_mpjpe_mm']:.4f} vs "
+            f"{single['val_mpjpe_mm']:.4f} mm; only rank 0 saved and exported")
+
+
+def seeded_start(like):
+    """The seeded initial model of the DDP configuration (how far training moved it)."""
+    from models import AttModel
+    train.seed_all(0)
+    return AttModel(like["convQ.0.weight"].shape[1], d_model=32, num_stage=1)
+
+
+def ddp_batch_refused(data):
+    """A global batch the 2 ranks cannot share evenly is refused in one line."""
+    folder = tempfile.mkdtemp(prefix="deftnet_smoke_ddp_odd_")
+    args = [a if a != "6" else "5" for a in DDP]
+    run, calls = torchrun(args + ["--data", data, "--out", os.path.join(folder, "out")], folder)
+    said = [ln for ln in (run.stdout + run.stderr).splitlines() if "not divisible" in ln]
+    assert run.returncode != 0 and not os.listdir(calls), run.returncode
+    assert said == ["error: --batch 5 is the global batch and is not divisible by the 2 "
+                    "processes"], run.stdout + run.stderr
+    return "a global batch of 5 on 2 ranks is refused in one line"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--data", default=os.path.join(SHARED, "mocap"))
@@ -199,6 +312,9 @@ def main():
                                  lambda: predictor_runs(args.data, out)))
             results.append(check("DeFT-Net widened from a HistRep checkpoint",
                                  lambda: widened_start(args.data, out)))
+        results.append(check("torchrun DDP parity", lambda: ddp_parity(args.data)))
+        results.append(check("torchrun global batch refusal",
+                             lambda: ddp_batch_refused(args.data)))
     print(f"{sum(results)} passed, {len(results) - sum(results)} failed")
     return 0 if all(results) else 1
 

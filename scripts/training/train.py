@@ -21,6 +21,13 @@ window). ``--init CKPT --start-epoch E`` continues a stopped run from its checkp
 dual window so that it begins exactly as HistRep (``models.dual_window_state``; the shipped
 DeFT-Net is trained this way). ``--variant both`` trains on original and re-timed motion.
 Writes DIR/<model>.pt, DIR/<model>.onnx, DIR/<model>_log.jsonl and DIR/models.json.
+
+Under ``torchrun --nproc_per_node N`` it trains with DistributedDataParallel (NCCL on GPUs,
+gloo on CPU; :mod:`parallel`): ``--batch`` stays the global batch (each rank trains on
+its 1/N share of every step; refused when not divisible by N), every rank has the same seed,
+batch norm and dropout see the global batch (``models.shard_layers``), so the weights match
+a single process's for the same global batch and seed within float tolerance. Validation and
+early stopping are decided on rank 0; rank 0 alone writes the outputs.
 """
 import argparse
 import copy
@@ -37,9 +44,11 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
 import datasets                                       # noqa: E402
+import parallel                                       # noqa: E402
 from datasets import ROOT                             # noqa: E402
 from export_onnx import export, parity                # noqa: E402
-from models import AttModel, count_parameters, dual_window_state, load_checkpoint  # noqa: E402
+from models import (AttModel, count_parameters, dual_window_state, load_checkpoint,  # noqa: E402
+                    shard_layers)
 
 from deftnet_addon.core import h36m, h36m_layout      # noqa: E402
 from deftnet_addon.core.anchors import read_anchors  # noqa: E402
@@ -90,13 +99,16 @@ def seed_all(seed):
     torch.manual_seed(seed)
 
 
-def loss_fn(pred, target, joints):
-    """Mean L2 (mm) over batch x (M+T) frames x joints, first 3*joints channels."""
+def loss_fn(pred, target, joints, total=None):
+    """Mean L2 (mm) over batch x (M+T) frames x joints, first 3*joints channels; with
+    ``total`` (the windows of the global batch, of which ``pred`` holds some) the sum over
+    these windows divided by the global count, so that the ranks' shares add up to the mean."""
     b, l = pred.shape[:2]
-    return torch.linalg.norm(pred[..., :3 * joints].reshape(b, l, joints, 3) - target, dim=-1).mean()
+    err = torch.linalg.norm(pred[..., :3 * joints].reshape(b, l, joints, 3) - target, dim=-1)
+    return err.mean() if total is None else err.sum() / (total * l * joints)
 
 
-def evaluate(model, data, cfg, joints, batch=256):
+def evaluate(model, data, cfg, joints, batch=256, device=torch.device("cpu")):
     """Validation MPJPE (mm) over the T future frames and all joints; for H3.6M models the
     paper's 32-joint metric (the 22 joint errors weighted by :func:`h36m_layout.weights32`)."""
     weights = h36m_layout.weights32() if skeleton_of(cfg) == h36m_layout.SKELETON else None
@@ -105,26 +117,48 @@ def evaluate(model, data, cfg, joints, batch=256):
     errs = []
     with torch.no_grad():
         for i in range(0, len(data["inputs"]), batch):
-            x = torch.from_numpy(data["inputs"][i:i + batch])
-            y = torch.from_numpy(data["targets"][i:i + batch][:, m:])
+            x = torch.from_numpy(data["inputs"][i:i + batch]).to(device)
+            y = torch.from_numpy(data["targets"][i:i + batch][:, m:]).to(device)
             p = model(x)[:, m:, :3 * joints].reshape(y.shape)
-            e = torch.linalg.norm(p - y, dim=-1).numpy()
+            e = torch.linalg.norm(p - y, dim=-1).cpu().numpy()
             errs.append(e.mean(axis=(1, 2)) if weights is None else (e @ weights).mean(axis=1))
     model.train()
     return float(np.concatenate(errs).mean())
 
 
 def main(argv=None):
+    """Train, keep the best checkpoint, export ONNX; the summary (None on ranks other than 0)."""
     args = parse(argv)
     hp = dict(PAPER if args.paper else REDUCED)
     for k in REDUCED:
         if getattr(args, k) is not None:
             hp[k] = getattr(args, k)
+    group = parallel.start()
+    try:
+        if hp["batch"] % group.world:
+            group.barrier()                           # every rank got here: one line, from rank 0
+            raise SystemExit(f"error: --batch {hp['batch']} is the global batch and is not "
+                             f"divisible by the {group.world} processes" if group.lead else 1)
+        return run_training(args, hp, group)
+    finally:
+        parallel.finish(group)
+
+
+def cpu_state(model):
+    """``model``'s state_dict on the CPU (a checkpoint that loads without a GPU)."""
+    return {k: v.detach().cpu() for k, v in model.state_dict().items()}
+
+
+def run_training(args, hp, group):
+    """:func:`main` in the process group ``group`` (one process: ``parallel.Group()``)."""
+    say = print if group.lead else (lambda *a, **k: None)
     torch.set_num_threads(args.threads)
     seed_all(args.seed)
     os.makedirs(args.out, exist_ok=True)
     cfg = load_config()
-    load = datasets.load_clips
+
+    def load(data, split, part, retimed, files):
+        return datasets.load_clips(data, split, part, retimed, files, log=say)
     if args.format == "h36m":
         actions = h36m.ACTIONS if args.actions == "all" else args.actions.split(",")
         cfg = datasets.h36m_config(cfg, actions)
@@ -133,7 +167,8 @@ def main(argv=None):
         anchors = read_anchors(args.anchors) if args.anchors else None
 
         def load(data, split, part, retimed, files):
-            return datasets.load_h36m_clips(data, split, part, retimed, files, sk, anchors)
+            return datasets.load_h36m_clips(data, split, part, retimed, files, sk, anchors,
+                                            log=say)
     if (os.path.exists(os.path.join(args.out, "models.json"))
             and skeleton_of(load_config(args.out)) != skeleton_of(cfg)):
         raise SystemExit(f"{args.out} holds models of another skeleton than "
@@ -154,7 +189,7 @@ def main(argv=None):
                              f"{args.format}; that part of the split: {cfg['split'][part]})")
     train = datasets.build_windows(train_clips, cfg, mcfg, stride=1)
     val = datasets.build_windows(val_clips, cfg, mcfg, stride=args.val_stride)
-    print(f"{args.model}: {len(train_clips)} train clips, {len(train['inputs'])} windows; "
+    say(f"{args.model}: {len(train_clips)} train clips, {len(train['inputs'])} windows; "
           f"{len(val_clips)} validation clips, {len(val['inputs'])} windows "
           f"({time.time() - t0:.1f} s)", flush=True)
     d_in = train["inputs"].shape[-1]
@@ -167,95 +202,139 @@ def main(argv=None):
             model.load_state_dict(init["state_dict"])
         elif 2 * init["d_in"] == d_in and mcfg.get("dual_window"):
             model.load_state_dict(dual_window_state(init["state_dict"], model))
-            print(f"  init: single-window weights of {args.init} widened to the dual window",
+            say(f"  init: single-window weights of {args.init} widened to the dual window",
                   flush=True)
         else:
             raise SystemExit(f"{args.init}: {init['d_in']} input channels, this model has {d_in}")
+    dev = group.device
+    model.to(dev)
+    net = model
+    if group.launched:
+        shard_layers(model, 0, 1)                     # global-batch batch norm from here on
+        net = torch.nn.parallel.DistributedDataParallel(
+            model, device_ids=[dev.index] if dev.type == "cuda" else None,
+            broadcast_buffers=False)                  # running statistics agree already
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     gamma = GAMMA_END[args.model] ** (1.0 / hp["epochs"])
     n_params = count_parameters(model)
-    print(f"  d_model={hp['d_model']} stages={hp['num_stage']} params={n_params} "
-          f"epochs={hp['epochs']} stride={hp['stride']} batch={hp['batch']}", flush=True)
+    say(f"  d_model={hp['d_model']} stages={hp['num_stage']} params={n_params} "
+          f"epochs={hp['epochs']} stride={hp['stride']} batch={hp['batch']}"
+        + (f" (global; {group.world} {dev.type} processes)" if group.launched else ""), flush=True)
     log_path = os.path.join(args.out, f"{args.model}_log.jsonl")
-    log = open(log_path, "w", encoding="utf-8")
+    log = open(log_path, "w", encoding="utf-8") if group.lead else None
     ckpt = os.path.join(args.out, f"{args.model}.pt")
+
+    def validate():                                   # rank 0's figure decides on every rank
+        return group.from_lead(evaluate(model, val, cfg, joints, device=dev) if group.lead
+                               else 0.0)
+
+    def save():
+        if group.lead:
+            torch.save({"state_dict": cpu_state(model), "hp": hp, "d_in": d_in}, ckpt)
+
     best, best_epoch, steps, t_train = float("inf"), -1, 0, time.time()
     if args.init:                                     # the loaded weights are the bar to beat
-        best, best_epoch = evaluate(model, val, cfg, joints), args.start_epoch - 1
-        torch.save({"state_dict": model.state_dict(), "hp": hp, "d_in": d_in}, ckpt)
-        log.write(json.dumps({"epoch": best_epoch, "init": args.init, "val_mpjpe_mm": best}) + "\n")
-        print(f"  init {args.init}: val {best:.2f} mm", flush=True)
+        best, best_epoch = validate(), args.start_epoch - 1
+        save()
+        if log:
+            log.write(json.dumps({"epoch": best_epoch, "init": args.init,
+                                  "val_mpjpe_mm": best}) + "\n")
+        say(f"  init {args.init}: val {best:.2f} mm", flush=True)
     rng = np.random.default_rng(args.seed)
     xs, ys = torch.from_numpy(train["inputs"]), torch.from_numpy(train["targets"])
     stop = False
     epoch = args.start_epoch - 1
     for epoch in range(args.start_epoch, hp["epochs"] + 1):
-        for group in opt.param_groups:               # decay before every epoch, 1 included
-            group["lr"] = args.lr * gamma ** epoch
+        for param_group in opt.param_groups:         # decay before every epoch, 1 included
+            param_group["lr"] = args.lr * gamma ** epoch
         sel = np.arange(int(rng.integers(hp["stride"])), len(xs), hp["stride"])
         sel = rng.permutation(sel)
         total, count = 0.0, 0
         for i in range(0, len(sel), hp["batch"]):
-            idx = torch.from_numpy(sel[i:i + hp["batch"]])
-            if len(idx) < 2:                          # BatchNorm: skip a batch of one
+            batch = sel[i:i + hp["batch"]]
+            if len(batch) < 2:                        # BatchNorm: skip a batch of one
                 continue
-            pred = model(xs[idx])
-            loss = loss_fn(pred, ys[idx], joints)
+            idx = torch.from_numpy(batch)
+            if group.launched:                        # this rank's share of the global batch
+                rows = group.rows(len(batch))
+                idx = idx[rows]
+                shard_layers(model, rows.start, len(batch))
+            pred = net(xs[idx].to(dev))
+            if group.launched:                        # DDP averages: the shares add to the mean
+                loss = loss_fn(pred, ys[idx].to(dev), joints, len(batch)) * group.world
+            else:
+                loss = loss_fn(pred, ys[idx], joints)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10000.0)
             opt.step()
-            total += loss.item() * len(idx)
-            count += len(idx)
+            total += loss.item() * len(batch) / group.world
+            count += len(batch)
             steps += 1
-            if (args.max_steps and steps >= args.max_steps) or (
-                    args.time_limit and time.time() - t_train > args.time_limit):
+            late = bool(args.time_limit and time.time() - t_train > args.time_limit)
+            if group.launched and args.time_limit:    # rank 0's clock, so all ranks stop together
+                late = bool(group.from_lead(float(late)))
+            if (args.max_steps and steps >= args.max_steps) or late:
                 stop = True
                 break
-        v = evaluate(model, val, cfg, joints)
+        total = group.all_sum(total)[0]
+        v = validate()
         rec = {"epoch": epoch, "lr": opt.param_groups[0]["lr"], "train_loss": total / max(count, 1),
                "val_mpjpe_mm": v, "steps": steps, "seconds": round(time.time() - t_train, 1)}
-        log.write(json.dumps(rec) + "\n")
-        log.flush()
-        print(f"  epoch {epoch}: loss {rec['train_loss']:.2f} val {v:.2f} mm "
+        if log:
+            log.write(json.dumps(rec) + "\n")
+            log.flush()
+        say(f"  epoch {epoch}: loss {rec['train_loss']:.2f} val {v:.2f} mm "
               f"({rec['seconds']} s)", flush=True)
         if v < best:
             best, best_epoch = v, epoch
-            torch.save({"state_dict": model.state_dict(), "hp": hp, "d_in": d_in}, ckpt)
+            save()
         if stop:
             break
-    log.close()
     train_s = time.time() - t_train
-    state = load_checkpoint(ckpt)
-    model.load_state_dict(state["state_dict"])
-    model.eval()
-    onnx_path = os.path.join(args.out, mcfg["file"])
-    head = export(model, 3 * joints, onnx_path, val["inputs"])
-    diff = parity(head, onnx_path, val["inputs"][:512])
-    print(f"  best epoch {best_epoch} val {best:.2f} mm; exported {onnx_path}; "
-          f"parity max abs diff {diff:.2e} mm", flush=True)
-    summary = {"d_model": hp["d_model"], "num_stage": hp["num_stage"], "in_features": d_in,
-               "out_features": 3 * joints, "parameters": n_params, "epochs": hp["epochs"],
-               "epochs_run": epoch, "stride": hp["stride"], "batch": hp["batch"],
-               "lr": args.lr, "lr_gamma": gamma, "seed": args.seed, "paper_config": args.paper,
-               "training_motion": variant, "best_epoch": best_epoch,
-               "val_mpjpe_mm": best, "train_windows": int(len(train["inputs"])),
-               "val_windows": int(len(val["inputs"])), "train_clips": len(train_clips),
-               "val_clips": len(val_clips), "train_seconds": round(train_s, 1),
-               "threads": args.threads, "onnx_parity_max_abs_mm": diff,
-               "init": args.init, "start_epoch": args.start_epoch,
-               "data_format": args.format, "torch": torch.__version__}
-    out_cfg_path = os.path.join(args.out, "models.json")
-    out_cfg = load_config(args.out) if os.path.exists(out_cfg_path) else copy.deepcopy(cfg)
-    out_cfg.pop("_dir", None)
-    out_cfg["models"][args.model] = dict(mcfg, training=summary)
-    with open(out_cfg_path, "w", encoding="utf-8") as fh:
-        json.dump(out_cfg, fh, indent=2)
+    summary = None
+    if group.lead:                                    # the others wait on the barrier below
+        log.close()
+        onnx_path = os.path.join(args.out, mcfg["file"])
+        diff = export_best(model.cpu(), ckpt, 3 * joints, onnx_path, val["inputs"])
+        say(f"  best epoch {best_epoch} val {best:.2f} mm; exported {onnx_path}; "
+            f"parity max abs diff {diff:.2e} mm", flush=True)
+        summary = {"d_model": hp["d_model"], "num_stage": hp["num_stage"], "in_features": d_in,
+                   "out_features": 3 * joints, "parameters": n_params, "epochs": hp["epochs"],
+                   "epochs_run": epoch, "stride": hp["stride"], "batch": hp["batch"],
+                   "lr": args.lr, "lr_gamma": gamma, "seed": args.seed, "paper_config": args.paper,
+                   "training_motion": variant, "best_epoch": best_epoch,
+                   "val_mpjpe_mm": best, "train_windows": int(len(train["inputs"])),
+                   "val_windows": int(len(val["inputs"])), "train_clips": len(train_clips),
+                   "val_clips": len(val_clips), "train_seconds": round(train_s, 1),
+                   "threads": args.threads, "onnx_parity_max_abs_mm": diff,
+                   "init": args.init, "start_epoch": args.start_epoch,
+                   "data_format": args.format, "torch": torch.__version__,
+                   "processes": group.world, "device": dev.type}
+        out_cfg_path = os.path.join(args.out, "models.json")
+        out_cfg = load_config(args.out) if os.path.exists(out_cfg_path) else copy.deepcopy(cfg)
+        out_cfg.pop("_dir", None)
+        out_cfg["models"][args.model] = dict(mcfg, training=summary)
+        with open(out_cfg_path, "w", encoding="utf-8") as fh:
+            json.dump(out_cfg, fh, indent=2)
+    group.barrier()
     return summary
+
+
+def export_best(model, ckpt, out_features, onnx_path, inputs):
+    """Load the best checkpoint into ``model`` (CPU), export it to ONNX; the parity (mm)."""
+    model.load_state_dict(load_checkpoint(ckpt)["state_dict"])
+    model.eval()
+    head = export(model, out_features, onnx_path, inputs)
+    return parity(head, onnx_path, inputs[:512])
 
 
 if __name__ == "__main__":
     try:
         main()
     except (OSError, ValueError) as exc:         # bad data, files or settings: one line
-        sys.exit(f"error: {exc}")
+        sys.exit(parallel.error_line(exc))
+    except Exception as exc:                     # noqa: BLE001  a failed rank: one line
+        if not parallel.launched_by_torchrun():
+            raise
+        sys.exit(parallel.error_line(exc))
