@@ -212,8 +212,7 @@ def run_training(args, hp, group):
     if group.launched:
         shard_layers(model, 0, 1)                     # global-batch batch norm from here on
         net = torch.nn.parallel.DistributedDataParallel(
-            model, device_ids=[dev.index] if dev.type == "cuda" else None,
-            broadcast_buffers=False)                  # running statistics agree already
+            model, device_ids=[dev.index] if dev.type == "cuda" else None)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     gamma = GAMMA_END[args.model] ** (1.0 / hp["epochs"])
     n_params = count_parameters(model)
