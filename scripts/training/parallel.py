@@ -13,6 +13,7 @@ import os
 from dataclasses import dataclass
 
 import torch
+import torch.distributed as dist
 
 
 @dataclass(frozen=True)
@@ -38,7 +39,6 @@ class Group:
         """The sums over all ranks of ``values`` (float64); the values themselves when alone."""
         if not self.launched:
             return list(values)
-        import torch.distributed as dist
         t = torch.tensor(values, dtype=torch.float64, device=self.device)
         dist.all_reduce(t)
         return t.tolist()
@@ -47,7 +47,6 @@ class Group:
         """Rank 0's ``value`` on every rank (decisions such as early stopping made once)."""
         if not self.launched:
             return value
-        import torch.distributed as dist
         t = torch.tensor([value], dtype=torch.float64, device=self.device)
         dist.broadcast(t, 0)
         return float(t.item())
@@ -55,8 +54,7 @@ class Group:
     def barrier(self) -> None:
         """Wait for every rank (e.g. while rank 0 writes the outputs)."""
         if self.launched:
-            import torch.distributed as dist
-            dist.barrier(**({"device_ids": [self.device.index]} if self.device.type == "cuda"
+                dist.barrier(**({"device_ids": [self.device.index]} if self.device.type == "cuda"
                             else {}))
 
 
@@ -70,7 +68,6 @@ def start() -> Group:
     when not launched by torchrun. ValueError when a rank has no GPU of its own."""
     if not launched_by_torchrun():
         return Group()
-    import torch.distributed as dist
     local = int(os.environ["LOCAL_RANK"])
     if torch.cuda.is_available():
         if local >= torch.cuda.device_count():
@@ -89,7 +86,6 @@ def start() -> Group:
 def finish(group: Group) -> None:
     """Leave the process group (``destroy_process_group``) when one was joined."""
     if group.launched:
-        import torch.distributed as dist
         if dist.is_initialized():
             dist.destroy_process_group()
 

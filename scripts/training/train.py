@@ -31,6 +31,7 @@ early stopping are decided on rank 0; rank 0 alone writes the outputs.
 """
 import argparse
 import copy
+import functools
 import json
 import os
 import random
@@ -156,9 +157,7 @@ def run_training(args, hp, group):
     seed_all(args.seed)
     os.makedirs(args.out, exist_ok=True)
     cfg = load_config()
-
-    def load(data, split, part, retimed, files):
-        return datasets.load_clips(data, split, part, retimed, files, log=say)
+    load = functools.partial(datasets.load_clips, log=say)
     if args.format == "h36m":
         actions = h36m.ACTIONS if args.actions == "all" else args.actions.split(",")
         cfg = datasets.h36m_config(cfg, actions)
@@ -190,8 +189,8 @@ def run_training(args, hp, group):
     train = datasets.build_windows(train_clips, cfg, mcfg, stride=1)
     val = datasets.build_windows(val_clips, cfg, mcfg, stride=args.val_stride)
     say(f"{args.model}: {len(train_clips)} train clips, {len(train['inputs'])} windows; "
-          f"{len(val_clips)} validation clips, {len(val['inputs'])} windows "
-          f"({time.time() - t0:.1f} s)", flush=True)
+        f"{len(val_clips)} validation clips, {len(val['inputs'])} windows "
+        f"({time.time() - t0:.1f} s)", flush=True)
     d_in = train["inputs"].shape[-1]
     model = AttModel(d_in, d_model=hp["d_model"], num_stage=hp["num_stage"],
                      kernel_size=cfg["kernel_size"], dct_n=cfg["dct_n"],
@@ -203,7 +202,7 @@ def run_training(args, hp, group):
         elif 2 * init["d_in"] == d_in and mcfg.get("dual_window"):
             model.load_state_dict(dual_window_state(init["state_dict"], model))
             say(f"  init: single-window weights of {args.init} widened to the dual window",
-                  flush=True)
+                flush=True)
         else:
             raise SystemExit(f"{args.init}: {init['d_in']} input channels, this model has {d_in}")
     dev = group.device
@@ -217,8 +216,9 @@ def run_training(args, hp, group):
     gamma = GAMMA_END[args.model] ** (1.0 / hp["epochs"])
     n_params = count_parameters(model)
     say(f"  d_model={hp['d_model']} stages={hp['num_stage']} params={n_params} "
-          f"epochs={hp['epochs']} stride={hp['stride']} batch={hp['batch']}"
-        + (f" (global; {group.world} {dev.type} processes)" if group.launched else ""), flush=True)
+        f"epochs={hp['epochs']} stride={hp['stride']} batch={hp['batch']}"
+        + (f" (global; {group.world} {dev.type} processes)" if group.launched else ""),
+        flush=True)
     log_path = os.path.join(args.out, f"{args.model}_log.jsonl")
     log = open(log_path, "w", encoding="utf-8") if group.lead else None
     ckpt = os.path.join(args.out, f"{args.model}.pt")
@@ -284,7 +284,7 @@ def run_training(args, hp, group):
             log.write(json.dumps(rec) + "\n")
             log.flush()
         say(f"  epoch {epoch}: loss {rec['train_loss']:.2f} val {v:.2f} mm "
-              f"({rec['seconds']} s)", flush=True)
+            f"({rec['seconds']} s)", flush=True)
         if v < best:
             best, best_epoch = v, epoch
             save()
