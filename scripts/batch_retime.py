@@ -60,6 +60,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _bpy_env  # noqa: E402
 import _package  # noqa: E402
 import _cli  # noqa: E402
+import _cluster  # noqa: E402  (imports no Ray until --ray is used)
 
 PROG = "batch_retime.py"
 INPUT_EXTENSIONS = (".blend", ".bvh", ".fbx", ".glb", ".gltf")
@@ -117,7 +118,9 @@ def parse_args(argv):
     parser.add_argument("--loop", action="store_true", help="make the result loop seamlessly")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace outputs (and the report) that already exist")
+    _cluster.add_options(parser)
     args = parser.parse_args(argv)
+    _cluster.check_options(parser, args)
     if args.beats_per_cycle is not None and args.bpm is None:
         parser.error("--beats-per-cycle needs --bpm")
     if args.keep_source and args.output_format not in ("fbx", "glb"):
@@ -435,6 +438,82 @@ def _entry(path):
             "left_contacts": None, "left_contact_confidence": None}
 
 
+def process_input(batch, path, problem=None):
+    """``(entries, summary)`` of one input: its report entries and the ``P=`` summaries of
+    what was retimed. Never raises: a failure is in the entries (the serial loop and the Ray
+    tasks both use this)."""
+    try:
+        if problem:
+            raise InputError(problem)
+        return batch.run_input(path)
+    except batch.user_errors as err:
+        return [dict(_entry(path), error=_cli.one_line(err))], []
+    except Exception as err:                          # keep going; say what broke
+        traceback.print_exc()
+        return [dict(_entry(path), error=f"{type(err).__name__}: {err}")], []
+
+
+def progress_line(label, entries, summary):
+    """The console line of one finished input."""
+    failed = [e for e in entries if not e["ok"]]
+    if not failed:
+        return f"{label} ... ok ({'; '.join(summary)})"
+    msgs = "; ".join((f"{e['armature']}: " if e["armature"] and len(entries) > 1 else "")
+                     + e["error"] for e in failed)
+    done = f" ({'; '.join(summary)} done)" if summary else ""
+    return f"{label} ... FAILED: {msgs}{done}"
+
+
+def worker_state(args):
+    """The per-process state of a Ray worker: bpy booted, the add-on loaded (:mod:`_cluster`)."""
+    batch = Batch(args)
+    if args.mapping:
+        batch.preset = batch.presets.load_preset(args.mapping)[1]
+    return batch
+
+
+def run_task(batch, task):
+    """One Ray task: ``task`` is ``(path, problem)``; returns :func:`process_input`'s pair."""
+    return process_input(batch, *task)
+
+
+def run_serial(args, inputs, label):
+    """Every input in this process; the report entries (input order)."""
+    batch = worker_state(args)
+    print(f"deftnet batch_retime: using the {batch.where}", flush=True)
+    results = []
+    for n, (path, problem) in enumerate(inputs):
+        entries, summary = process_input(batch, path, problem)
+        results.extend(entries)
+        print(progress_line(label(n), entries, summary), flush=True)
+    return results
+
+
+def run_cluster(args, inputs, label):
+    """Every input as a Ray task (:mod:`_cluster`); the report entries in input order, each
+    with the ``host`` and ``seconds`` of its task."""
+    def finished(n, result):
+        if isinstance(result, _cluster.LostTask):
+            result = ([dict(_entry(inputs[n][0]), error=str(result))], [])
+        print(progress_line(label(n), *result), flush=True)
+
+    _cluster.import_ray()                 # a missing Ray is one line, before anything else
+    where = "a local Ray cluster" if args.ray == "local" else f"the Ray cluster {args.ray}"
+    print(f"deftnet batch_retime: running on {where}", flush=True)
+    results = []
+    for (path, _problem), (result, host, seconds) in zip(
+            inputs, _cluster.run(args, "batch_retime", args, inputs, finished)):
+        if isinstance(result, _cluster.LostTask):
+            result = ([dict(_entry(path), error=str(result))], [])
+        results.extend(dict(e, host=host, seconds=seconds) for e in result[0])
+    return results
+
+
+def _core(name):
+    """A pure ``core`` module of the repository package (the Ray driver never boots bpy)."""
+    return _package.submodule(_package.repository_package(), name)
+
+
 def main(argv=None):
     args = parse_args(_bpy_env.script_args() if argv is None else argv)
     try:
@@ -445,39 +524,30 @@ def main(argv=None):
     problem = path_conflict(args, inputs) or prepare_folders(args)
     if problem:
         return _cli.usage_error(PROG, problem)
-    batch = Batch(args)
     if args.mapping:
         try:
-            batch.preset = batch.presets.load_preset(args.mapping)[1]
-        except batch.user_errors as err:
+            _core("core.rig_presets").load_preset(args.mapping)
+        except _package.user_errors(_package.repository_package()) as err:
             return _cli.fail(PROG, err)
-    print(f"deftnet batch_retime: using the {batch.where}", flush=True)
-    results = []
-    for n, (path, problem) in enumerate(inputs, start=1):
-        label = f"[{n}/{len(inputs)}] {os.path.basename(os.path.normpath(path)) or path}"
+
+    def label(n):
+        path = inputs[n][0]
+        return f"[{n + 1}/{len(inputs)}] {os.path.basename(os.path.normpath(path)) or path}"
+
+    if args.ray is None:
+        results = run_serial(args, inputs, label)
+    else:
         try:
-            if problem:
-                raise InputError(problem)
-            entries, summary = batch.run_input(path)
-        except batch.user_errors as err:
-            entries, summary = [dict(_entry(path), error=_cli.one_line(err))], []
-        except Exception as err:                      # keep going; say what broke
-            traceback.print_exc()
-            entries, summary = [dict(_entry(path), error=f"{type(err).__name__}: {err}")], []
-        results.extend(entries)
-        failed = [e for e in entries if not e["ok"]]
-        if not failed:
-            print(f"{label} ... ok ({'; '.join(summary)})", flush=True)
-        else:
-            msgs = "; ".join((f"{e['armature']}: " if e["armature"] and len(entries) > 1 else "")
-                             + e["error"] for e in failed)
-            done = f" ({'; '.join(summary)} done)" if summary else ""
-            print(f"{label} ... FAILED: {msgs}{done}", flush=True)
+            results = run_cluster(args, inputs, label)
+        except _cluster.ClusterError as err:
+            return _cli.usage_error(PROG, err)
+        except _cluster.Interrupted as err:
+            return _cluster.interrupted(PROG, err)
     if args.report:
+        output_files = _core("core.output_files")
         try:
-            batch.output_files.write_text(args.report,
-                                          json.dumps({"results": results}, indent=2) + "\n")
-        except batch.output_files.OutputError as err:
+            output_files.write_text(args.report, json.dumps({"results": results}, indent=2) + "\n")
+        except output_files.OutputError as err:
             return _cli.fail(PROG, err)
     ok = sum(e["ok"] for e in results)
     print(f"deftnet batch_retime: {ok} of {len(results)} retimed", flush=True)

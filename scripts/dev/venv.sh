@@ -16,13 +16,13 @@ find_python() {   # find_python 3.11 -> path of a python3.11
 venv_for() {
   local v=$1 dir=".venv-bl${1/./}"
   [ -n "${BPY[$v]:-}" ] || { echo "unknown Blender version $v (use 4.2 4.5 5.0 5.3)" >&2; return 2; }
-  if [ ! -x "$dir/bin/python" ] || ! "$dir/bin/python" -c "import bpy, pytest, ezc3d" 2>/dev/null; then
+  if [ ! -x "$dir/bin/python" ] || ! "$dir/bin/python" -c "import bpy, pytest, ezc3d, ray" 2>/dev/null; then
     echo "setting up $dir (Blender $v as the bpy wheel)..." >&2
     local python
     python=$(find_python "${PY[$v]}") || return 1
     "$python" -m venv "$dir" >&2 || return 1
     "$dir/bin/python" -m pip install --quiet --disable-pip-version-check ${BPY[$v]} pytest \
-      -r scripts/dev/evaluation-requirements.txt >&2 \
+      -r scripts/dev/evaluation-requirements.txt -r scripts/dev/cluster-requirements.txt >&2 \
       || return 1
   fi
   echo "$dir/bin/python"

@@ -1,0 +1,153 @@
+"""Run a script's per-input work as Ray tasks: ``--ray [ADDRESS]`` and ``--workers N``.
+
+Ray is an optional dependency of the scripts (``pip install -r
+scripts/dev/cluster-requirements.txt``); it is imported only when ``--ray`` is given, and the
+add-on never imports it. ``--ray`` alone starts a local cluster of ``--workers N`` worker
+processes (default: the CPU count); ``--ray auto`` or ``--ray HOST:PORT`` connects to a
+running cluster (``ray start --head`` ...), whose CPUs set the parallelism.
+
+A script hands :func:`run` a list of picklable tasks and the names of two of its functions:
+``worker_state(setup)`` (built once per worker process, where it boots bpy; cached at module
+level) and ``run_task(state, task)`` (one input -> one result, the function its serial loop
+uses too). Before every task the worker resets Blender to an empty file. Inputs and outputs
+are paths on storage every node sees. A worker that dies mid-task (killed, out of memory) is
+retried on another worker (:data:`MAX_RETRIES`); a deterministic failure is part of the
+task's result, never raised, so it is reported once. Ctrl-C cancels the cluster's tasks,
+shuts a local cluster down and exits 130 (:class:`Interrupted`).
+"""
+import argparse
+import os
+import socket
+import sys
+import time
+
+import _bpy_env
+import _cli
+
+SCRIPTS = os.path.dirname(os.path.abspath(__file__))
+MAX_RETRIES = 3
+INSTALL_HINT = "pip install -r scripts/dev/cluster-requirements.txt"
+#: Environment a worker needs to see what the driver sees (the Blender user folder decides
+#: which DeFT-Net package the scripts use).
+FORWARDED_ENV = ("BLENDER_USER_RESOURCES", "DEFTNET_MOCAP")
+
+
+class ClusterError(Exception):
+    """Ray is missing or the cluster cannot be reached: one line, exit 2."""
+
+
+class Interrupted(Exception):
+    """Ctrl-C during a cluster run; the tasks were cancelled (exit 130)."""
+
+
+def add_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--ray [ADDRESS]`` and ``--workers N`` to a script's parser."""
+    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                        help="run the inputs as Ray tasks: alone, on a local cluster of "
+                             "--workers processes; 'auto' or HOST:PORT, on a running cluster "
+                             f"(needs Ray: {INSTALL_HINT})")
+    parser.add_argument("--workers", type=_cli.positive_int, default=None, metavar="N",
+                        help="worker processes of the local cluster (default: the CPU count)")
+
+
+def check_options(parser: argparse.ArgumentParser, args) -> None:
+    """Usage errors of the cluster options (exit 2)."""
+    if args.workers is not None and args.ray is None:
+        parser.error("--workers needs --ray")
+    if args.workers is not None and args.ray != "local":
+        parser.error("--workers sizes a local cluster; a running cluster's CPUs set its own")
+
+
+def import_ray():
+    """The ``ray`` module, or :class:`ClusterError` with how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise ClusterError(f"--ray needs Ray, which is not installed ({INSTALL_HINT})") from None
+    return ray
+
+
+# ---- the worker side ------------------------------------------------------------------
+_STATE = {}
+
+
+def _worker_task(script: str, setup, task):
+    """One task in a worker: the script's state built once per process, an empty file,
+    then ``run_task``. Returns ``(result, host, seconds)``."""
+    import importlib
+    module = importlib.import_module(script)
+    key = (script, repr(setup))
+    if key not in _STATE:
+        _STATE.clear()
+        _STATE[key] = module.worker_state(setup)
+    bpy = _bpy_env.start_bpy()
+    bpy.ops.wm.read_homefile(use_empty=True)
+    start = time.perf_counter()
+    result = module.run_task(_STATE[key], task)
+    return result, socket.gethostname(), round(time.perf_counter() - start, 3)
+
+
+# ---- the driver side ------------------------------------------------------------------
+def _start(ray, args):
+    env = {k: os.environ[k] for k in FORWARDED_ENV if k in os.environ}
+    env["PYTHONPATH"] = os.pathsep.join([SCRIPTS] + [p for p in os.environ.get(
+        "PYTHONPATH", "").split(os.pathsep) if p])
+    runtime_env = {"env_vars": env}
+    try:
+        if args.ray == "local":
+            ray.init(num_cpus=args.workers or os.cpu_count() or 1, runtime_env=runtime_env,
+                     include_dashboard=False, log_to_driver=False, configure_logging=False)
+        else:
+            ray.init(address=args.ray, runtime_env=runtime_env, log_to_driver=False,
+                     configure_logging=False)
+    except Exception as err:        # ConnectionError, RuntimeError, ValueError: all one line
+        raise ClusterError(f"cannot start or reach the Ray cluster {args.ray!r}: "
+                           f"{_cli.one_line(err)}") from None
+
+
+def run(args, script: str, setup, tasks: list, on_done) -> list:
+    """Run ``tasks`` on the cluster named by ``args.ray``; the results in task order, each
+    ``(result, host, seconds)``. ``on_done(index, result)`` is called as each task finishes
+    (completion order). A task whose worker died more than :data:`MAX_RETRIES` times gets
+    ``(None, None, None)`` and ``on_done(index, error text)``... see :func:`lost`."""
+    ray = import_ray()
+    _start(ray, args)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_worker_task)
+        refs = [remote.remote(script, setup, task) for task in tasks]
+        index = {ref: i for i, ref in enumerate(refs)}
+        results = [None] * len(tasks)
+        pending = list(refs)
+        try:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                for ref in done:
+                    i = index[ref]
+                    try:
+                        results[i] = ray.get(ref)
+                    except ray.exceptions.RayError as err:
+                        results[i] = (lost(err), None, None)
+                    on_done(i, results[i][0])
+        except KeyboardInterrupt:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            raise Interrupted(f"interrupted; cancelled {len(pending)} unfinished tasks") \
+                from None
+        return results
+    finally:
+        ray.shutdown()
+
+
+def lost(err) -> "LostTask":
+    """The result of a task Ray could not finish (its workers kept dying)."""
+    return LostTask(f"the task failed on the cluster: {_cli.one_line(err)[:300]}")
+
+
+class LostTask(str):
+    """Why a task has no result (a script turns it into a failed report entry)."""
+
+
+def interrupted(prog: str, err: Interrupted) -> int:
+    """Print the one line of a Ctrl-C'd cluster run; the exit status (130)."""
+    print(f"{prog}: {err}", file=sys.stderr, flush=True)
+    return 130
