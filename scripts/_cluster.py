@@ -21,7 +21,6 @@ import socket
 import sys
 import time
 
-import _bpy_env
 import _cli
 
 SCRIPTS = os.path.dirname(os.path.abspath(__file__))
@@ -80,8 +79,8 @@ def _worker_task(script: str, setup, task):
     if key not in _STATE:
         _STATE.clear()
         _STATE[key] = module.worker_state(setup)
-    bpy = _bpy_env.start_bpy()
-    bpy.ops.wm.read_homefile(use_empty=True)
+    if "bpy" in sys.modules:                     # evaluate.py's .bvh clips need no Blender
+        sys.modules["bpy"].ops.wm.read_homefile(use_empty=True)
     start = time.perf_counter()
     result = module.run_task(_STATE[key], task)
     return result, socket.gethostname(), round(time.perf_counter() - start, 3)
@@ -106,10 +105,11 @@ def _start(ray, args):
 
 
 def run(args, script: str, setup, tasks: list, on_done) -> list:
-    """Run ``tasks`` on the cluster named by ``args.ray``; the results in task order, each
-    ``(result, host, seconds)``. ``on_done(index, result)`` is called as each task finishes
-    (completion order). A task whose worker died more than :data:`MAX_RETRIES` times gets
-    ``(None, None, None)`` and ``on_done(index, error text)``... see :func:`lost`."""
+    """Run ``tasks`` as ``script``'s ``run_task`` on the cluster named by ``args.ray`` (each
+    worker's state from ``worker_state(setup)``); the results in task order, each ``(result,
+    host, seconds)``. ``on_done(index, result)`` is called as each task finishes (completion
+    order). A task whose workers died more than :data:`MAX_RETRIES` times has a
+    :class:`LostTask` (the reason) as its result."""
     ray = import_ray()
     _start(ray, args)
     try:

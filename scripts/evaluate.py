@@ -30,6 +30,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _cli  # noqa: E402
+import _cluster  # noqa: E402  (imports no Ray until --ray is used)
 import _repo  # noqa: E402
 
 from deftnet_addon.core import h36m, h36m_clips, h36m_layout, mocap  # noqa: E402
@@ -76,7 +77,11 @@ def parse(argv=None):
     ap.add_argument("--subject", default="S5")
     ap.add_argument("--threads", type=_cli.positive_int, default=2)
     ap.add_argument("--mapping", default=None, help="bvh: rig mapping preset (JSON)")
+    _cluster.add_options(ap)
     args = ap.parse_args(argv)
+    _cluster.check_options(ap, args)
+    if args.ray is not None and args.format != "bvh":
+        ap.error("--ray shards the clips of --format bvh; h36m runs in one process")
     args.models = [m.strip() for m in args.models.split(",") if m.strip()]
     bad = [m for m in args.models if m not in ALL_MODELS]
     if not args.models:
@@ -113,22 +118,75 @@ def load_clip(path, cfg, retimed, mapping=None):
     return blender_clip(path, cfg, retimed, mapping)
 
 
-def bvh_clips(args, cfg, retimed):
+def bvh_files(args, cfg):
+    """``(files, which)``: the motion files under ``--data`` to score (relative paths) and
+    which part they are."""
     files = mocap.list_bvh(args.data, MOTION_FILES)
     if not files:
         raise SystemExit(f"no {', '.join(MOTION_FILES)} files under {args.data}")
     test = [f for f in files if mocap.split_of(f, cfg.get("split", {})) == args.part]
     chosen = files if (args.all_files or not test) else test
-    clips = []
-    for rel in chosen:
-        try:
-            c = load_clip(os.path.join(args.data, rel), cfg, retimed, args.mapping_joints)
-        except ValueError as exc:
-            print(f"  skipped {rel}: {exc}", file=sys.stderr)
-            continue
-        c.name = rel
-        clips.append(c)
-    return clips, (f"{args.part} split" if chosen is test else "all files")
+    return chosen, (f"{args.part} split" if chosen is test else "all files")
+
+
+def worker_state(setup):
+    """``(args, cfg, predictor)`` of one process (a Ray worker's is built once, :mod:`_cluster`)."""
+    args = setup
+    return args, load_config(args.model_dir), predictor_for(args)
+
+
+def run_task(state, task):
+    """One clip's windows: ``task`` is ``(relative path, retimed)``; returns
+    :func:`clip_windows`'s result (the serial loop and the Ray tasks both use this)."""
+    args, cfg, predictor = state
+    return clip_windows(args, cfg, predictor, *task)
+
+
+def clip_windows(args, cfg, predictor, rel, retimed):
+    """``("skipped", why)``, ``("none", None)`` (no window for the models) or ``("ok", (info,
+    errors, root-relative errors))``: the per-window errors of one clip."""
+    try:
+        c = load_clip(os.path.join(args.data, rel), cfg, retimed, args.mapping_joints)
+    except ValueError as exc:
+        return "skipped", str(exc)
+    c.name = rel
+    need, shift = shifts_for(args.models, cfg, c.period)
+    if need is None:
+        return "none", None
+    ends = mocap.window_ends(len(c.positions), need, args.frames, args.stride)
+    errs, rel_errs, _groups = evaluate_windows([(c, ends, shift, None)], args.models, predictor,
+                                               cfg, args.frames)
+    info = {"clip": c.name, "frames": int(len(c.positions)), "period": round(c.period, 2),
+            "windows": int(len(ends))}
+    return "ok", (info, errs, rel_errs)
+
+
+def bvh_windows(args, cfg, predictor, retimed):
+    """Every clip's windows, clip by clip here or as Ray tasks (``--ray``): the clips' info
+    and the per-model errors concatenated in file order (the same figures either way)."""
+    files, chosen = bvh_files(args, cfg)
+    tasks = [(rel, retimed) for rel in files]
+    if args.ray is None:
+        results = [clip_windows(args, cfg, predictor, *task) for task in tasks]
+    else:
+        import _cluster
+        results = [r for r, _host, _seconds in _cluster.run(args, "evaluate", args, tasks,
+                                                            lambda n, r: None)]
+    info, errs, rel_errs = [], {m: [] for m in args.models}, {m: [] for m in args.models}
+    for rel, result in zip(files, results):
+        if isinstance(result, str):                       # a task the cluster lost
+            result = ("skipped", result)
+        status, value = result
+        if status == "skipped":
+            print(f"  skipped {rel}: {value}", file=sys.stderr)
+        elif status == "ok":
+            info.append(value[0])
+            for m in args.models:
+                errs[m].append(value[1][m])
+                rel_errs[m].append(value[2][m])
+    cat = lambda d: {m: np.concatenate(v) if v else np.zeros((0, args.frames))
+                     for m, v in d.items()}
+    return info, cat(errs), cat(rel_errs), chosen
 
 
 def h36m_test_clips(args, cfg, retimed):
@@ -221,15 +279,7 @@ def run(args, cfg, predictor, retimed):
         if paper32:
             raise SystemExit(f"the models in {cfg['_dir']} are for the Human3.6M 22 joints: "
                              "use --format h36m")
-        clips, chosen = bvh_clips(args, cfg, retimed)
-        for c in clips:
-            need, shift = shifts_for(args.models, cfg, c.period)
-            if need is None:
-                continue
-            ends = mocap.window_ends(len(c.positions), need, frames, args.stride)
-            items.append((c, ends, shift, None))
-            clips_info.append({"clip": c.name, "frames": int(len(c.positions)),
-                               "period": round(c.period, 2), "windows": int(len(ends))})
+        clips_info, errs, rel, chosen = bvh_windows(args, cfg, predictor, retimed)
         protocol = (f"bvh {chosen}, window stride {args.stride}, joints "
                     + (f"from {os.path.basename(args.mapping)}" if args.mapping
                        else "found from each skeleton"))
@@ -258,7 +308,8 @@ def run(args, cfg, predictor, retimed):
                     f"32-joint metric ({dropped})" if paper32 else
                     f"h36m {args.subject}, 256 seeded windows per action ({dropped}), scored on "
                     f"19 canonical joints: {NOT_PAPER}")
-    errs, rel, groups = evaluate_windows(items, args.models, predictor, cfg, frames, paper32)
+        errs, rel, groups = evaluate_windows(items, args.models, predictor, cfg, frames,
+                                             paper32)
     w = len(next(iter(errs.values())))
     report = {"fps": cfg["fps"], "windows": int(w), "frames": list(range(1, frames + 1)),
               "mpjpe_mm": _curves(errs), "retimed": retimed, "protocol": protocol,
@@ -335,15 +386,20 @@ def _plot_numpy(reports, path):
         fh.write(png)
 
 
+def predictor_for(args):
+    """The ONNX predictor of the learned models asked for (None when there are none)."""
+    learned = [m for m in args.models if m in ("histrep", "deftnet")]
+    if not learned:
+        return None
+    from deftnet_addon.core.predict import Predictor
+    return Predictor(args.model_dir, threads=args.threads, models=learned)
+
+
 def main(argv=None):
     args = parse(argv)
     args.mapping_joints = load_preset(args.mapping)[1] if args.mapping else None
     cfg = load_config(args.model_dir)
-    predictor = None
-    learned = [m for m in args.models if m in ("histrep", "deftnet")]
-    if learned:
-        from deftnet_addon.core.predict import Predictor
-        predictor = Predictor(args.model_dir, threads=args.threads, models=learned)
+    predictor = predictor_for(args)
     t0 = time.time()
     variants = [False, True] if args.both else [args.retimed]
     reports = {}
@@ -386,6 +442,10 @@ if __name__ == "__main__":
         code = 0
     except (DeftNetError, OSError, ValueError) as exc:     # bad data, files or settings
         code = _cli.fail("evaluate.py", exc)
+    except _cluster.ClusterError as exc:
+        code = _cli.usage_error("evaluate.py", exc)
+    except _cluster.Interrupted as exc:
+        code = _cluster.interrupted("evaluate.py", exc)
     except SystemExit as exc:                 # usage (2) and the one-line stops above (text)
         if isinstance(exc.code, str):
             print(exc.code, file=sys.stderr)
