@@ -228,3 +228,50 @@ def test_the_add_on_never_imports_ray():
                 with open(os.path.join(folder, name), encoding="utf-8") as fh:
                     text = fh.read()
                 assert "import ray" not in text and "from ray" not in text, name
+
+
+def test_render_grid_on_the_cluster_renders_every_input(cluster, tmp_path):
+    rigs = [os.path.join(SAMPLE_RIGS, n) for n in ("metarig_walk.blend", "mixamo_walk.blend")]
+    bad = tmp_path / "missing.bvh"
+    grid = [sys.executable, os.path.join(ROOT, "scripts", "render_grid.py"), *rigs, str(bad),
+            "--rows", "original", "--frames", "20,30"]
+    for name, extra in (("serial", []), ("ray", ["--ray", cluster])):
+        (tmp_path / name).mkdir()
+        proc = subprocess.run(grid + ["--output-dir", str(tmp_path / name), *extra],
+                              env=batch_env(tmp_path), capture_output=True, text=True,
+                              timeout=600)
+        assert proc.returncode == 1, proc.stdout + proc.stderr
+        assert [ln for ln in proc.stderr.splitlines() if "error" in ln] == [
+            f"render_grid.py: error: missing.bvh: file not found: {bad}"]
+        assert sorted(os.listdir(tmp_path / name)) == ["metarig_walk.png", "mixamo_walk.png"]
+    for png in ("metarig_walk.png", "mixamo_walk.png"):
+        sizes = []
+        for name in ("serial", "ray"):
+            img = bpy.data.images.load(str(tmp_path / name / png))
+            sizes.append(tuple(img.size))
+            bpy.data.images.remove(img)
+        assert sizes[0] == sizes[1] and sizes[0][0] > 0
+
+
+def test_evaluate_sharded_by_clip_gives_the_serial_figures(cluster, tmp_path, empty_scene):
+    from helpers import open_sample_rig
+    data = tmp_path / "data"
+    data.mkdir()
+    for name in ("metarig_walk.blend", "mixamo_walk.blend"):
+        open_sample_rig(name)
+        bpy.ops.export_anim.bvh(filepath=str(data / name.replace(".blend", ".bvh")),
+                                frame_start=bpy.context.scene.frame_start,
+                                frame_end=bpy.context.scene.frame_end)
+    reports = []
+    for extra in ([], ["--ray", cluster]):
+        report = tmp_path / f"eval-{len(reports)}.json"
+        proc = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "evaluate.py"),
+                               "--data", str(data), "--all-files", "--frames", "10",
+                               "--models", "zero_velocity,constant_velocity",
+                               "--report", str(report), *extra],
+                              env=batch_env(tmp_path), capture_output=True, text=True,
+                              timeout=600)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        reports.append(json.loads(report.read_text()))
+    assert reports[0] == reports[1]
+    assert len(reports[0]["clips"]) == 2 and reports[0]["windows"] > 0

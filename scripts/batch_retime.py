@@ -40,6 +40,12 @@ cannot be mapped), ``mapping_confidence`` 'preset', 'high', 'medium', 'low' or '
 ``left_contacts`` are the left foot's (markers on the action, else detected; reported,
 never used for retiming); a ``*_confidence`` list holds one value in [0, 1] per contact,
 null for a contact that was given or marked by hand.
+Past one process: ``--ray`` runs every input as a Ray task on a local cluster of ``--workers
+N`` processes (default: the CPU count), ``--ray auto`` or ``--ray HOST:PORT`` on a running
+cluster (inputs and outputs on storage every node sees; Ray: ``pip install -r
+scripts/dev/cluster-requirements.txt``). The report is the serial one (input order), each
+entry with its task's ``host`` and ``seconds``; progress lines come in completion order. A
+worker that dies mid-task is retried on another; Ctrl-C cancels the tasks and exits 130.
 Exit status: 0 when every input succeeded, 1 when any failed (the others are still done),
 2 on bad usage (one line on stderr).
 
