@@ -9,10 +9,10 @@ running cluster (``ray start --head`` ...), whose CPUs set the parallelism.
 A script hands :func:`run` a list of picklable tasks and the names of two of its functions:
 ``worker_state(setup)`` (built once per worker process, where it boots bpy; cached at module
 level) and ``run_task(state, task)`` (one input -> one result, the function its serial loop
-uses too). Before every task the worker resets Blender to an empty file. Inputs and outputs
-are paths on storage every node sees. A worker that dies mid-task (killed, out of memory) is
-retried on another worker (:data:`MAX_RETRIES`); a deterministic failure is part of the
-task's result, never raised, so it is reported once. Ctrl-C cancels the cluster's tasks,
+uses too). Before every task a worker that has booted bpy resets it to an empty file. Inputs
+and outputs are paths on storage every node sees. A worker that dies mid-task (killed, out
+of memory) is retried on another worker (:data:`MAX_RETRIES`); a deterministic failure is
+part of the task's result, never raised, so it is reported once. Ctrl-C cancels the cluster's tasks,
 shuts a local cluster down and exits 130 (:class:`Interrupted`).
 """
 import argparse
@@ -111,29 +111,28 @@ def run(args, script: str, setup, tasks: list, on_done) -> list:
     order). A task whose workers died more than :data:`MAX_RETRIES` times has a
     :class:`LostTask` (the reason) as its result."""
     ray = import_ray()
-    _start(ray, args)
+    pending = []
     try:
+        _start(ray, args)
         remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_worker_task)
         refs = [remote.remote(script, setup, task) for task in tasks]
         index = {ref: i for i, ref in enumerate(refs)}
         results = [None] * len(tasks)
         pending = list(refs)
-        try:
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                for ref in done:
-                    i = index[ref]
-                    try:
-                        results[i] = ray.get(ref)
-                    except ray.exceptions.RayError as err:
-                        results[i] = (lost(err), None, None)
-                    on_done(i, results[i][0])
-        except KeyboardInterrupt:
-            for ref in pending:
-                ray.cancel(ref, force=True)
-            raise Interrupted(f"interrupted; cancelled {len(pending)} unfinished tasks") \
-                from None
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                i = index[ref]
+                try:
+                    results[i] = ray.get(ref)
+                except ray.exceptions.RayError as err:
+                    results[i] = (lost(err), None, None)
+                on_done(i, results[i][0])
         return results
+    except KeyboardInterrupt:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        raise Interrupted(f"interrupted; cancelled {len(pending)} unfinished tasks") from None
     finally:
         ray.shutdown()
 

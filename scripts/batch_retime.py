@@ -498,21 +498,19 @@ def run_serial(args, inputs, label):
 def run_cluster(args, inputs, label):
     """Every input as a Ray task (:mod:`_cluster`); the report entries in input order, each
     with the ``host`` and ``seconds`` of its task."""
-    def finished(n, result):
+    def outcome(n, result):                 # a task the cluster lost is a failed input
         if isinstance(result, _cluster.LostTask):
-            result = ([dict(_entry(inputs[n][0]), error=str(result))], [])
-        print(progress_line(label(n), *result), flush=True)
+            return [dict(_entry(inputs[n][0]), error=str(result))], []
+        return result
 
     _cluster.import_ray()                 # a missing Ray is one line, before anything else
     where = "a local Ray cluster" if args.ray == "local" else f"the Ray cluster {args.ray}"
     print(f"deftnet batch_retime: running on {where}", flush=True)
-    results = []
-    for (path, _problem), (result, host, seconds) in zip(
-            inputs, _cluster.run(args, "batch_retime", args, inputs, finished)):
-        if isinstance(result, _cluster.LostTask):
-            result = ([dict(_entry(path), error=str(result))], [])
-        results.extend(dict(e, host=host, seconds=seconds) for e in result[0])
-    return results
+    done = _cluster.run(args, "batch_retime", args, inputs,
+                        lambda n, result: print(progress_line(label(n), *outcome(n, result)),
+                                                flush=True))
+    return [dict(e, host=host, seconds=seconds)
+            for n, (result, host, seconds) in enumerate(done) for e in outcome(n, result)[0]]
 
 
 def _core(name):
