@@ -1,7 +1,9 @@
 """``scripts/batch_retime.py --ray``: the batch as Ray tasks gives the serial report (plus each
 task's host and seconds), survives a worker killed mid-task, reports a bad input once, stops
-on Ctrl-C, and says in one line when Ray is missing. One local cluster of 2 workers serves
-the module (the batches connect to it); the fault test starts its own with ``--workers 2``."""
+on Ctrl-C, and says in one line when Ray is missing; ``render_grid.py`` and ``evaluate.py``
+(sharded by clip) on the cluster give the serial results. One local cluster of 2 workers
+serves the module (the scripts connect to it); the fault test starts its own with
+``--workers 2``."""
 import json
 import os
 import shutil
@@ -91,10 +93,9 @@ def test_cluster_report_equals_serial_report(cluster, tmp_path):
     for s, r in zip(serial, clustered):
         assert r["host"] == socket.gethostname() and r["seconds"] > 0
         stripped = {k: v for k, v in r.items() if k not in PER_TASK}
-        for key in ("output",):
-            if stripped[key]:
-                stripped[key] = stripped[key].replace(str(tmp_path / "ray"),
-                                                      str(tmp_path / "serial"))
+        if stripped["output"]:                      # the same file name, in the other folder
+            stripped["output"] = stripped["output"].replace(str(tmp_path / "ray"),
+                                                            str(tmp_path / "serial"))
         assert stripped == s
     assert sum(e["ok"] for e in clustered) == len(inputs) - 1
     # the bad input: reported once (a failed result, not a task Ray retries), one line each
