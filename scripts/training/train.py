@@ -157,7 +157,6 @@ def run_training(args, hp, group):
     seed_all(args.seed)
     os.makedirs(args.out, exist_ok=True)
     cfg = load_config()
-    load = functools.partial(datasets.load_clips, log=say)
     if args.format == "h36m":
         actions = h36m.ACTIONS if args.actions == "all" else args.actions.split(",")
         cfg = datasets.h36m_config(cfg, actions)
@@ -168,6 +167,8 @@ def run_training(args, hp, group):
         def load(data, split, part, retimed, files):
             return datasets.load_h36m_clips(data, split, part, retimed, files, sk, anchors,
                                             log=say)
+    else:
+        load = functools.partial(datasets.load_clips, log=say)
     if (os.path.exists(os.path.join(args.out, "models.json"))
             and skeleton_of(load_config(args.out)) != skeleton_of(cfg)):
         raise SystemExit(f"{args.out} holds models of another skeleton than "
