@@ -17,14 +17,17 @@ shuts a local cluster down and exits 130 (:class:`Interrupted`).
 """
 import argparse
 import os
+import signal
 import socket
 import sys
+import threading
 import time
 
 import _cli
 
 SCRIPTS = os.path.dirname(os.path.abspath(__file__))
 MAX_RETRIES = 3
+POLL_SECONDS = 0.2               # how often the driver looks at Ctrl-C while tasks run
 INSTALL_HINT = "pip install -r scripts/dev/cluster-requirements.txt"
 #: Environment a worker needs to see what the driver sees (the Blender user folder decides
 #: which DeFT-Net package the scripts use).
@@ -112,15 +115,17 @@ def run(args, script: str, setup, tasks: list, on_done) -> list:
     :class:`LostTask` (the reason) as its result."""
     ray = import_ray()
     pending = []
+    stop = _CtrlC()
     try:
         _start(ray, args)
+        stop.install()                        # after ray.init, which sets handlers of its own
         remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_worker_task)
         refs = [remote.remote(script, setup, task) for task in tasks]
         index = {ref: i for i, ref in enumerate(refs)}
         results = [None] * len(tasks)
         pending = list(refs)
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
+        while pending and not stop.pressed:
+            done, pending = ray.wait(pending, num_returns=1, timeout=POLL_SECONDS)
             for ref in done:
                 i = index[ref]
                 try:
@@ -128,13 +133,37 @@ def run(args, script: str, setup, tasks: list, on_done) -> list:
                 except ray.exceptions.RayError as err:
                     results[i] = (lost(err), None, None)
                 on_done(i, results[i][0])
+        if stop.pressed:
+            raise KeyboardInterrupt
         return results
     except KeyboardInterrupt:
         for ref in pending:
             ray.cancel(ref, force=True)
         raise Interrupted(f"interrupted; cancelled {len(pending)} unfinished tasks") from None
     finally:
+        stop.uninstall()
         ray.shutdown()
+
+
+class _CtrlC:
+    """Ctrl-C (SIGINT) as a flag the driver's loop reads. A KeyboardInterrupt raised while
+    Ray's own code runs a Python callback is swallowed there ("Exception ignored"), so the
+    batch would run on; a flag set by our handler cannot be lost."""
+
+    def __init__(self):
+        self.pressed, self._previous = False, None
+
+    def install(self) -> None:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._press)
+
+    def _press(self, signum, frame):
+        self.pressed = True
+
+    def uninstall(self) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
 
 
 def lost(err) -> "LostTask":
