@@ -37,3 +37,15 @@ def skeleton_of(cfg: dict[str, Any]) -> str:
     """The skeleton a configuration's models are for: ``"canonical19"`` (the add-on's joints,
     the default) or ``"h36m22"`` (the paper's Human3.6M joints, :mod:`.h36m_layout`)."""
     return cfg.get("skeleton", CANONICAL_SKELETON)
+
+
+def canonical_bones(cfg: dict[str, Any], model: str) -> list[float] | None:
+    """The canonical bone lengths (mm, one per joint) of a body-invariant ``model``
+    (``"body_invariant": true``), else None: the model sees the performer's own body."""
+    if not cfg["models"][model].get("body_invariant"):
+        return None
+    try:
+        return cfg["body"]["canonical_bone_mm"]
+    except KeyError:
+        raise ModelConfigError(f"{model} is body-invariant but models.json has no "
+                               "body.canonical_bone_mm") from None

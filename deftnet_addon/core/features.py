@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .body import BodyNorm
 from .motion import Motion, joint_positions
 from .rig_mapping import map_motion
 from .skeleton import CANONICAL_JOINTS, MappingError
@@ -110,12 +111,29 @@ class ModelFrame:
     """Rigid map between world positions and a model window (batched over leading axes).
 
     origin (..., 3) and rotation (..., 3, 3) are in Y-up millimetres; ``up_axis`` and
-    ``unit_to_mm`` describe the world.
+    ``unit_to_mm`` describe the world. ``body`` (body-invariant models,
+    :mod:`.body`): the map between the performers' bodies and the canonical one, which
+    :meth:`normalise` and :meth:`denormalise` apply (without it they change nothing).
     """
     origin: np.ndarray
     rotation: np.ndarray
     up_axis: int = 1
     unit_to_mm: float = 10.0
+    body: BodyNorm | None = None
+
+    def normalise(self, model: ArrayLike) -> np.ndarray:
+        """Model-space mm (B, F, J, 3) of the performers -> the model's body."""
+        return np.asarray(model, np.float64) if self.body is None else self.body.to_canonical(model)
+
+    def denormalise(self, model: ArrayLike) -> np.ndarray:
+        """The model's body (B, F, J, 3) -> model-space mm of the performers."""
+        return (np.asarray(model, np.float64) if self.body is None
+                else self.body.from_canonical(model))
+
+    def model_to_yup(self, model: ArrayLike) -> np.ndarray:
+        """Model-space mm (..., F, J, 3) -> Y-up mm (the inverse of :meth:`yup_to_model`)."""
+        p = np.einsum("...ji,...fkj->...fki", self.rotation, np.asarray(model, np.float64))
+        return p + self.origin[..., None, None, :]
 
     def yup_to_model(self, points: ArrayLike) -> np.ndarray:
         """Y-up mm points (..., F, J, 3) -> model-space mm."""
@@ -128,9 +146,7 @@ class ModelFrame:
 
     def to_world(self, model: ArrayLike) -> np.ndarray:
         """Model-space mm (..., F, J, 3) -> world positions in the world's axes and units."""
-        p = np.einsum("...ji,...fkj->...fki", self.rotation, np.asarray(model, np.float64))
-        return yup_mm_to_world(p + self.origin[..., None, None, :], self.up_axis,
-                               self.unit_to_mm)
+        return yup_mm_to_world(self.model_to_yup(model), self.up_axis, self.unit_to_mm)
 
 
 def model_frame_from_yup(ref_pose: ArrayLike, up_axis: int = 1,

@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import h36m_layout
-from .config import CANONICAL_SKELETON, history_shift, load_config, skeleton_of
+from . import body, h36m_layout
+from .config import CANONICAL_SKELETON, canonical_bones, history_shift, load_config, skeleton_of
 from .features import resample, world_to_yup_mm, yup_mm_to_world
 from .period import estimate_period, period_from_contacts
 from .skeleton import CANONICAL_JOINTS
@@ -139,17 +139,22 @@ class Predictor:
         x = np.ascontiguousarray(inputs, dtype=np.float32)
         return sess.run(None, {sess.get_inputs()[0].name: x})[0]
 
-    def rollout_yup(self, model, history, frames=None, shifts=None):
-        """Future Y-up mm poses (B, frames, J, 3) from histories (B, H, J, 3) at 25 fps."""
+    def rollout_yup(self, model, history, frames=None, shifts=None, bones=None):
+        """Future Y-up mm poses (B, frames, J, 3) from histories (B, H, J, 3) at 25 fps.
+
+        bones (B, J) or (J,): the performers' bone lengths in mm (a body-invariant model's
+        forecast has exactly these), by default measured on the histories."""
         frames = int(frames or self.config.get("rollout_frames", 25))
         ext = np.asarray(history, dtype=np.float64)
         j = ext.shape[2]
+        canonical = canonical_bones(self.config, model)
         produced = 0
         while produced < frames:
             x, frame = model_inputs(ext, self.n_input, shifts,
-                                    reframe=self.skeleton == CANONICAL_SKELETON)
+                                    reframe=self.skeleton == CANONICAL_SKELETON,
+                                    canonical_bones=canonical, performer_bones=bones)
             y = self.run(model, x).reshape(len(ext), self.n_output, j, 3)
-            inv = np.einsum("bji,bfkj->bfki", frame.rotation, y) + frame.origin[:, None, None]
+            inv = frame.model_to_yup(frame.denormalise(y))
             ext = np.concatenate((ext, inv), axis=1)
             produced += self.n_output
         return ext[:, ext.shape[1] - produced:][:, :frames]
@@ -209,7 +214,8 @@ class Predictor:
                 f"history too short for {model}: needs {need} frames at {self.fps:g} fps "
                 f"({(need - 1) / self.fps:.2f} s, {int(np.ceil((need - 1) * fps / self.fps)) + 1} "
                 f"frames at {fps:g} fps), got {hist.shape[1]}")
-        fut = self.rollout_yup(model, hist[:, -need:], frames, shift)
+        fut = self.rollout_yup(model, hist[:, -need:], frames, shift,
+                               body.bone_lengths(np.moveaxis(yup, 0, 1)))
         world = yup_mm_to_world(fut, up_axis, unit_to_mm)
         times = np.arange(1, world.shape[1] + 1) / self.fps
         return Prediction(world[0] if single else world, times, self.fps, info)
@@ -239,6 +245,7 @@ class Predictor:
         first = int(np.ceil(span - 1e-9))
         at = np.arange(first, len(pos)) if at is None else np.asarray(at, dtype=np.int64)
         at = at[at >= first]
+        bones = body.bone_lengths(yup)                        # the source frames' lengths
         if len(at) == 0:
             raise HistoryError(f"action too short for {model}: needs {first + 1} frames at "
                                f"{fps:g} fps")
@@ -252,7 +259,7 @@ class Predictor:
         for i in range(0, len(at), batch):
             sl = slice(i, i + batch)
             hist = yup[lo[sl]] * (1 - w[sl]) + yup[hi[sl]] * w[sl]
-            out.append(self.rollout_yup(model, hist, frames, shift))
+            out.append(self.rollout_yup(model, hist, frames, shift, bones))
         fut = yup_mm_to_world(np.concatenate(out), up_axis, unit_to_mm)
         times = np.arange(1, fut.shape[1] + 1) / self.fps
         return at, Prediction(fut, times, self.fps, info)

@@ -5,11 +5,14 @@ Every canonical-joint window is expressed in the model frame of its last pose; H
 22-joint windows are used as they are (root zeroed, fixed heading: method.md A.3). HistRep reads the last N
 poses; DeFT-Net's dual window (method.md C.4) stacks each of those poses with the pose
 ``shift`` frames earlier (``shift = round(cycles * period) + offset``), W1's channels first,
-so it needs ``H >= N + shift``. The stacking happens here, outside the ONNX graph.
+so it needs ``H >= N + shift``. The stacking happens here, outside the ONNX graph, and so
+does a body-invariant model's move onto the canonical body (:mod:`.body`; the frame's
+``body`` brings its output back to the performer's bone lengths).
 """
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .body import body_norm
 from .features import ModelFrame, flatten, identity_frame, model_frame_from_yup
 from .errors import DeftNetError
 
@@ -25,12 +28,17 @@ def required_history(n_input: int, shift: int | None = None) -> int:
 
 def model_inputs(history: ArrayLike, n_input: int, shifts: ArrayLike | None = None,
                  up_axis: int = 1, unit_to_mm: float = 10.0,
-                 reframe: bool = True) -> tuple[np.ndarray, ModelFrame]:
+                 reframe: bool = True,
+                 canonical_bones: ArrayLike | None = None,
+                 performer_bones: ArrayLike | None = None) -> tuple[np.ndarray, ModelFrame]:
     """Features (B, N, 3J or 6J) float32 and the windows' :class:`~.features.ModelFrame`.
 
     history: (B, H, J, 3) Y-up mm; shifts: None (HistRep) or int / (B,) ints (DeFT).
     ``up_axis``/``unit_to_mm`` are stored on the frame for the way back to the world;
-    ``reframe`` False (H3.6M joints) keeps the identity frame.
+    ``reframe`` False (H3.6M joints) keeps the identity frame. ``canonical_bones`` (J,) mm:
+    a body-invariant model's bone lengths; the poses are moved onto them (the performer's
+    lengths, ``performer_bones`` (B, J) or (J,) or else the medians over the whole history,
+    are kept on ``frame.body``).
     """
     history = np.asarray(history, dtype=np.float64)
     if history.ndim != 4 or history.shape[-1] != 3:
@@ -42,12 +50,19 @@ def model_inputs(history: ArrayLike, n_input: int, shifts: ArrayLike | None = No
     if h < need:
         raise HistoryError(f"history too short: the model needs {need} frames at the model "
                            f"rate, got {h}")
-    frame = (model_frame_from_yup(history[:, -1], up_axis, unit_to_mm) if reframe
+    body = (None if canonical_bones is None
+            else body_norm(history, canonical_bones, performer_bones))
+    ref = history[:, -1]
+    if body is not None:            # the heading of the canonical body's pose: invariant too
+        hips = ref[:, :1]
+        ref = body.to_canonical((ref - hips)[:, None])[:, 0] + hips
+    frame = (model_frame_from_yup(ref, up_axis, unit_to_mm) if reframe
              else identity_frame(b, up_axis, unit_to_mm))
-    w1 = frame.yup_to_model(history[:, h - n_input:])
+    frame.body = body
+    w1 = frame.normalise(frame.yup_to_model(history[:, h - n_input:]))
     if shifts is None:
         return flatten(w1), frame
     shifts = np.broadcast_to(np.asarray(shifts, dtype=np.int64), (b,))
     idx = (h - n_input + np.arange(n_input))[None, :] - shifts[:, None]     # (B, N)
-    w2 = frame.yup_to_model(history[np.arange(b)[:, None], idx])
+    w2 = frame.normalise(frame.yup_to_model(history[np.arange(b)[:, None], idx]))
     return np.concatenate((flatten(w1), flatten(w2)), axis=-1), frame
