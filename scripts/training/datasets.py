@@ -5,10 +5,15 @@ contacts by the shared retimer) and are split by file-name patterns in ``models.
 person for CMU, by style for Bandai-Namco: its performers are not recorded). Human3.6M clips
 come from :mod:`deftnet_addon.core.h36m_clips` in the paper's 22 joints, split by subject
 (method.md A.6, C.3). Windows are built by :func:`deftnet_addon.core.windows.model_inputs`,
-the function the add-on's predictor uses.
+the function the add-on's predictor uses, on the canonical body for body-invariant models.
+:func:`augmented_clips` adds the copies real users' data needs (tempo, joint placement);
+mirroring is done per batch by :class:`Mirror` in train.py.
 """
 import copy
+import dataclasses
+import hashlib
 import os
+import pickle
 import sys
 
 import numpy as np
@@ -18,20 +23,56 @@ from _repo import ROOT                                         # noqa: E402  (de
 
 from deftnet_addon.core import h36m, h36m_clips, h36m_layout, mocap  # noqa: E402
 from deftnet_addon.core.config import CANONICAL_SKELETON, history_shift, skeleton_of  # noqa: E402
+from deftnet_addon.core.features import resample                # noqa: E402
+from deftnet_addon.core.skeleton import CANONICAL_JOINTS, LEFT_RIGHT_SWAP  # noqa: E402
 from deftnet_addon.core.windows import model_inputs            # noqa: E402
 
 
-def load_clips(data_dir, split, part, retimed, files=None, model_fps=25.0, log=print):
-    """Clips of one split ``part`` ('train', 'validation', 'test') under ``data_dir``."""
+def load_clips(data_dir, split, part, retimed, files=None, model_fps=25.0, log=print,
+               cache=None):
+    """Clips of one split ``part`` ('train', 'validation', 'test') under ``data_dir``.
+
+    cache: a folder that keeps each file's clip between runs (reading, contact detection
+    and re-timing take about 0.3 s a file), keyed by the file's path, size and time, the
+    rate, the variant and the times of the add-on's core modules that made it.
+    """
     rels = files if files is not None else [r for r in mocap.list_bvh(data_dir)
                                             if mocap.split_of(r, split) == part]
+    stamp = _code_stamp() if cache else None
     clips = []
     for rel in rels:
-        try:
-            clips.append(mocap.load_bvh_clip(os.path.join(data_dir, rel), model_fps, retimed))
-        except ValueError as exc:
-            log(f"  skipped {rel}: {exc}")
+        path = os.path.join(data_dir, rel)
+        kept = _cache_path(cache, path, retimed, model_fps, stamp) if cache else None
+        if kept and os.path.isfile(kept):
+            with open(kept, "rb") as fh:
+                clip = pickle.load(fh)
+        else:
+            try:
+                clip = mocap.load_bvh_clip(path, model_fps, retimed)
+            except ValueError as exc:
+                clip = str(exc)
+            if kept:
+                os.makedirs(cache, exist_ok=True)
+                with open(kept + ".part", "wb") as fh:
+                    pickle.dump(clip, fh)
+                os.replace(kept + ".part", kept)
+        if isinstance(clip, str):
+            log(f"  skipped {rel}: {clip}")
+        else:
+            clips.append(clip)
     return clips
+
+
+def _code_stamp():
+    core = os.path.dirname(os.path.abspath(mocap.__file__))
+    return [(f, os.path.getmtime(os.path.join(core, f))) for f in sorted(os.listdir(core))
+            if f.endswith(".py")]
+
+
+def _cache_path(cache, path, retimed, model_fps, stamp):
+    key = hashlib.sha1(repr((os.path.abspath(path), os.path.getsize(path),
+                             os.path.getmtime(path), retimed, model_fps, stamp)).encode())
+    return os.path.join(cache, f"clip-{key.hexdigest()[:20]}.pickle")
 
 
 def h36m_config(cfg, actions):
@@ -58,12 +99,66 @@ def load_h36m_clips(data_dir, split, part, retimed, files=None, skeleton=None, a
     return list(clips.values())
 
 
+_J = {name: i for i, name in enumerate(CANONICAL_JOINTS)}
+TEMPO_RANGE = (0.75, 1.25)          # speed factors of the tempo-warped copies
+PLACEMENT_RANGE = 0.15              # spine/neck/hips joints slid by up to this share of a bone
+
+
+def augmented_clips(clips, copies, rng):
+    """``copies`` new clips per canonical-joint clip: each plays at a random speed in
+    :data:`TEMPO_RANGE` (resampled, period scaled) and places the spine, neck and hips joints
+    elsewhere along their chains, as other rigs do (one placement per copy: a rig is fixed).
+    Bone lengths, overall size and heading need no copies: the body-invariant model space
+    and the model frame remove them exactly."""
+    out = []
+    for clip in clips:
+        for k in range(copies):
+            speed = float(rng.uniform(*TEMPO_RANGE))
+            pos = resample(clip.positions, 25.0 * speed, 25.0, end_aligned=False)
+            d_spine, d_neck, d_hips = rng.uniform(-PLACEMENT_RANGE, PLACEMENT_RANGE, 3)
+            pos = pos.copy()
+            hips, spine, chest = pos[:, _J["hips"]], pos[:, _J["spine"]], pos[:, _J["chest"]]
+            neck, head = pos[:, _J["neck"]], pos[:, _J["head"]]
+            pos[:, _J["spine"]] = spine + d_spine * (chest - hips)
+            pos[:, _J["neck"]] = neck + d_neck * (head - chest)
+            pos[:, _J["hips"]] = hips + d_hips * (spine - hips)
+            out.append(dataclasses.replace(
+                clip, name=f"{clip.name}#aug{k}", positions=pos, period=clip.period / speed,
+                contacts=clip.contacts / speed))
+    return out
+
+
+class Mirror:
+    """Left/right mirror of chosen windows of a batch of canonical-joint model features
+    (B, N, channels: 3 per joint, one or two windows) and targets (B, L, J, 3): the joints'
+    sides swap and x is negated; the model frame's heading, +Z, stays the same."""
+
+    def __init__(self, channels):
+        import torch
+        j = len(CANONICAL_JOINTS)
+        index = [w * 3 * j + 3 * LEFT_RIGHT_SWAP[k] + a
+                 for w, rest in (divmod(c, 3 * j) for c in range(channels))
+                 for k, a in (divmod(rest, 3),)]
+        self.index = torch.tensor(index)
+        self.sign = torch.tensor([-1.0, 1.0, 1.0] * (channels // 3))
+        self.joints = torch.tensor(LEFT_RIGHT_SWAP)
+        self.sign3 = torch.tensor([-1.0, 1.0, 1.0])
+
+    def __call__(self, x, y, flip):
+        """Copies of ``x`` and ``y`` with the rows where ``flip`` (B,) is true mirrored."""
+        x, y = x.clone(), y.clone()
+        x[flip] = x[flip][..., self.index] * self.sign
+        y[flip] = y[flip][:, :, self.joints] * self.sign3
+        return x, y
+
+
 def clip_windows(clip, n_input, n_output, kernel, model_cfg, stride=1, extra_future=0,
-                 reframe=True):
+                 reframe=True, canonical_bones=None):
     """(inputs (W, N, D), targets (W, M+T, J, 3) in model mm, ends, shift) of one clip.
 
     targets hold the last ``kernel`` observed and the next ``n_output + extra_future``
-    poses in each window's model frame (``reframe`` False: as they are, for H3.6M).
+    poses in each window's model frame (``reframe`` False: as they are, for H3.6M), on the
+    canonical body when ``canonical_bones`` are given (body-invariant models).
     """
     dual = model_cfg.get("dual_window", False)
     if dual and not np.isfinite(clip.period):
@@ -75,19 +170,20 @@ def clip_windows(clip, n_input, n_output, kernel, model_cfg, stride=1, extra_fut
     if len(ends) == 0:
         return None
     hist_idx = ends[:, None] - need + 1 + np.arange(need)[None, :]
-    x, frame = model_inputs(clip.positions[hist_idx], n_input, shift, reframe=reframe)
+    x, frame = model_inputs(clip.positions[hist_idx], n_input, shift, reframe=reframe,
+                            canonical_bones=canonical_bones)
     tgt_idx = ends[:, None] - kernel + 1 + np.arange(kernel + fut)[None, :]
-    y = frame.yup_to_model(clip.positions[tgt_idx]).astype(np.float32)
+    y = frame.normalise(frame.yup_to_model(clip.positions[tgt_idx])).astype(np.float32)
     return x, y, ends, shift
 
 
-def build_windows(clips, cfg, model_cfg, stride=1, extra_future=0):
+def build_windows(clips, cfg, model_cfg, stride=1, extra_future=0, canonical_bones=None):
     """Stack the windows of many clips: dict of inputs, targets, clip index, end, shift."""
     xs, ys, cid, ends, shifts = [], [], [], [], []
     reframe = skeleton_of(cfg) == CANONICAL_SKELETON
     for i, clip in enumerate(clips):
         out = clip_windows(clip, cfg["input_frames"], cfg["output_frames"], cfg["kernel_size"],
-                           model_cfg, stride, extra_future, reframe)
+                           model_cfg, stride, extra_future, reframe, canonical_bones)
         if out is None:
             continue
         x, y, e, s = out

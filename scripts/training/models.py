@@ -144,11 +144,22 @@ class GCN(nn.Module):
 
 
 class AttModel(nn.Module):
-    """Attention over DCT sub-sequences + GCN. Returns (B, M+T, D): M reconstructed, T future."""
+    """Attention over DCT sub-sequences + GCN. Returns (B, M+T, D): M reconstructed, T future.
+
+    ``future_pad``: what the T future frames of the residual base hold: ``"last"`` (the
+    paper: the last observed pose repeated) or ``"velocity"`` (constant-velocity
+    extrapolation of the last two poses), so the network learns a correction of the trivial
+    forecast and its first frames continue the observed motion.
+    """
+
+    FUTURE_PADS = ("last", "velocity")
 
     def __init__(self, in_features, d_model=256, num_stage=12, kernel_size=10, dct_n=20,
-                 input_n=50, output_n=10, p_dropout=0.3):
+                 input_n=50, output_n=10, p_dropout=0.3, future_pad="last"):
         super().__init__()
+        if future_pad not in self.FUTURE_PADS:
+            raise ValueError(f"future_pad must be one of {self.FUTURE_PADS}, got {future_pad!r}")
+        self.future_pad = future_pad
         assert kernel_size == 10, "the conv encoders see exactly 10 frames (6 + 5 - 1)"
         self.D, self.N, self.T, self.M, self.K = in_features, input_n, output_n, kernel_size, dct_n
         self.L = kernel_size + output_n
@@ -166,6 +177,9 @@ class AttModel(nn.Module):
         self.register_buffer("sub_idx", torch.tensor(sub.reshape(-1), dtype=torch.long))
         pad = list(range(input_n - kernel_size, input_n)) + [input_n - 1] * output_n
         self.register_buffer("pad_idx", torch.tensor(pad, dtype=torch.long))
+        steps = [0.0] * kernel_size + [float(i) for i in range(1, output_n + 1)]
+        self.register_buffer("pad_steps", torch.tensor(steps).reshape(-1, 1),
+                             persistent=False)                      # (L, 1)
         self.vn = vn
 
     def forward(self, src):
@@ -181,6 +195,8 @@ class AttModel(nn.Module):
         att = score / torch.sum(score, dim=2, keepdim=True)
         u = torch.matmul(att, value).reshape(b, d, k)                   # (B, D, K)
         pad = torch.index_select(src, 1, self.pad_idx)                  # (B, L, D)
+        if self.future_pad == "velocity":
+            pad = pad + self.pad_steps * (src[:, n - 1:n] - src[:, n - 2:n - 1])
         pad_dct = torch.matmul(self.dct, pad).transpose(1, 2)           # (B, D, K)
         g = self.gcn(torch.cat((pad_dct, u), dim=2))[:, :, :k]          # (B, D, K)
         return torch.matmul(self.idct, g.transpose(1, 2))               # (B, L, D)

@@ -125,7 +125,8 @@ def widened_start(data, out):
     import torch
     from models import AttModel, dual_window_state, load_checkpoint
     state = load_checkpoint(os.path.join(out, "histrep.pt"))
-    hp = dict(d_model=state["hp"]["d_model"], num_stage=state["hp"]["num_stage"])
+    hp = dict(d_model=state["hp"]["d_model"], num_stage=state["hp"]["num_stage"],
+              future_pad=state["hp"]["future_pad"])
     single, dual = AttModel(state["d_in"], **hp), AttModel(2 * state["d_in"], **hp)
     single.load_state_dict(state["state_dict"])
     dual.load_state_dict(dual_window_state(state["state_dict"], dual))
@@ -139,6 +140,58 @@ def widened_start(data, out):
                     "--init", os.path.join(out, "histrep.pt")] + TINY)
     assert s["onnx_parity_max_abs_mm"] < 1e-3
     return f"DeFT-Net widened from HistRep matches it to {diff:.1e} mm and trains"
+
+
+def velocity_pad_base():
+    """With a zero correction the velocity-padded model forecasts constant velocity exactly
+    (20 DCT coefficients of 20 frames: nothing is truncated)."""
+    import torch
+    from models import AttModel
+    model = AttModel(57, d_model=32, num_stage=1, future_pad="velocity")
+    with torch.no_grad():
+        model.gcn.gc7.weight.zero_()
+        model.gcn.gc7.bias.zero_()
+    model.eval()
+    x = torch.randn(3, 50, 57, dtype=torch.float32) * 300.0
+    with torch.no_grad():
+        y = model(x)[:, 10:]
+    cv = x[:, -1:] + torch.arange(1, 11).reshape(1, -1, 1) * (x[:, -1:] - x[:, -2:-1])
+    diff = float((y - cv).abs().max())
+    assert diff < 1e-2, diff
+    return f"velocity pad: a zero correction is constant velocity to {diff:.1e} mm"
+
+
+def mirror_and_body_augmentation(data):
+    """Mirroring a batch equals the windows of the mirrored clip; the augmented copies are
+    other tempos and rigs of the same clip."""
+    import dataclasses
+    import torch
+    import datasets
+    from deftnet_addon.core import mocap
+    from deftnet_addon.core.config import load_config
+    from deftnet_addon.core.skeleton import LEFT_RIGHT_SWAP
+    cfg = load_config()
+    bones = cfg["body"]["canonical_bone_mm"]
+    clip = mocap.load_bvh_clip(os.path.join(data, TRAIN), 25.0)
+    flipped = dataclasses.replace(clip, positions=clip.positions[:, list(LEFT_RIGHT_SWAP)]
+                                  * np.array([-1.0, 1.0, 1.0]))
+    worst = 0.0
+    for mcfg in (cfg["models"]["histrep"], cfg["models"]["deftnet"]):
+        a = datasets.build_windows([clip], cfg, mcfg, canonical_bones=bones)
+        b = datasets.build_windows([flipped], cfg, mcfg, canonical_bones=bones)
+        x, y = datasets.Mirror(a["inputs"].shape[-1])(
+            torch.from_numpy(a["inputs"]), torch.from_numpy(a["targets"]),
+            torch.ones(len(a["inputs"]), dtype=torch.bool))
+        worst = max(worst, float(np.abs(x.numpy() - b["inputs"]).max()),
+                    float(np.abs(y.numpy() - b["targets"]).max()))
+    assert worst < 1e-3, worst
+    copies = datasets.augmented_clips([clip], 3, np.random.default_rng(0))
+    speeds = [len(clip.positions) / len(c.positions) for c in copies]
+    assert all(0.74 < v < 1.27 for v in speeds) and len(set(np.round(speeds, 3))) == 3, speeds
+    spine = [float(np.abs(c.positions[0, 1] - clip.positions[0, 1]).max()) for c in copies]
+    assert all(v > 0.01 for v in spine), spine               # the spine joint moved
+    return (f"mirrored batches = windows of the mirrored clip ({worst:.1e} mm); augmented "
+            f"speeds {', '.join(f'{v:.2f}' for v in speeds)}")
 
 
 def predictor_runs(data, out):
@@ -290,7 +343,8 @@ def main():
     ap.add_argument("--data", default=os.path.join(SHARED, "mocap"))
     ap.add_argument("--skeleton", default=os.path.join(SHARED, "h36m_skeleton.json"))
     args = ap.parse_args()
-    results = [check("untrusted checkpoint", untrusted_checkpoint_refused)]
+    results = [check("untrusted checkpoint", untrusted_checkpoint_refused),
+               check("velocity pad", velocity_pad_base)]
     if os.path.isfile(args.skeleton):
         results.append(check("--format h36m training/evaluation",
                              lambda: h36m_checks(args.skeleton)))
@@ -305,6 +359,8 @@ def main():
                 print(f"FAIL: missing data file {os.path.join(args.data, rel)}")
                 return 1
         out = tempfile.mkdtemp(prefix="deftnet_smoke_")
+        results.append(check("mirror and augmentation",
+                             lambda: mirror_and_body_augmentation(args.data)))
         results += [check(f"{m} training/export", lambda m=m: train_bvh(m, args.data, out))
                     for m in ("histrep", "deftnet")]
         if all(results):

@@ -91,6 +91,27 @@ def parse(argv=None):
                          "run); a HistRep checkpoint for deftnet is widened to the dual window")
     ap.add_argument("--start-epoch", type=int, default=1,
                     help="first epoch of the schedule to run (with --init: continue a stopped run)")
+    ap.add_argument("--future-pad", choices=AttModel.FUTURE_PADS, default=None,
+                    help="residual base of the future frames: the last pose repeated (the "
+                         "paper) or constant-velocity extrapolation (default: the --init "
+                         "checkpoint's, else velocity)")
+    ap.add_argument("--body", choices=("canonical", "performer"), default="canonical",
+                    help="bvh: move every window onto the canonical body of models.json "
+                         "(body-invariant model) or keep the performer's own bones")
+    ap.add_argument("--augment", type=int, default=1,
+                    help="bvh: tempo-warped, re-rigged copies per training clip")
+    ap.add_argument("--mirror", action=argparse.BooleanOptionalAction, default=True,
+                    help="mirror a random half of every batch left/right")
+    ap.add_argument("--weight-decay", type=float, default=0.0, help="AdamW weight decay")
+    ap.add_argument("--lr-end", type=float, default=None,
+                    help="final lr / --lr of the schedule (default 0.1 for histrep, 0.2 for "
+                         "deftnet; the same value for both gives a like-for-like ablation)")
+    ap.add_argument("--split", default=None,
+                    help="bvh: JSON file of a split ({part: [file-name patterns]}) in place "
+                         "of models.json's (e.g. a leave-one-person-out fold); written to "
+                         "DIR/models.json")
+    ap.add_argument("--cache", default=None,
+                    help="bvh: folder that keeps the read (and re-timed) clips between runs")
     return ap.parse_args(argv)
 
 
@@ -168,12 +189,18 @@ def run_training(args, hp, group):
             return datasets.load_h36m_clips(data, split, part, retimed, files, sk, anchors,
                                             log=say)
     else:
-        load = functools.partial(datasets.load_clips, log=say)
+        load = functools.partial(datasets.load_clips, log=say, cache=args.cache)
+        if args.split:
+            with open(args.split, encoding="utf-8") as fh:
+                cfg["split"] = dict(cfg["split"], **json.load(fh))
     if (os.path.exists(os.path.join(args.out, "models.json"))
             and skeleton_of(load_config(args.out)) != skeleton_of(cfg)):
         raise SystemExit(f"{args.out} holds models of another skeleton than "
                          f"{skeleton_of(cfg)}: use another --out")
-    mcfg = cfg["models"][args.model]
+    mcfg = dict(cfg["models"][args.model])
+    canonical = args.format == "bvh" and args.body == "canonical"
+    bones = cfg["body"]["canonical_bone_mm"] if canonical else None
+    mcfg["body_invariant"] = canonical
     variant = args.variant or ("retimed" if args.model == "deftnet" else "original")
     joints = len(cfg["joints"])
     t0 = time.time()
@@ -187,17 +214,25 @@ def run_training(args, hp, group):
         if not found:
             raise SystemExit(f"error: no usable {part} clips under {args.data} (--format "
                              f"{args.format}; that part of the split: {cfg['split'][part]})")
-    train = datasets.build_windows(train_clips, cfg, mcfg, stride=1)
-    val = datasets.build_windows(val_clips, cfg, mcfg, stride=args.val_stride)
+    if args.format == "bvh" and args.augment > 0:
+        train_clips = train_clips + datasets.augmented_clips(
+            train_clips, args.augment, np.random.default_rng(args.seed + 1))
+    train = datasets.build_windows(train_clips, cfg, mcfg, stride=1, canonical_bones=bones)
+    val = datasets.build_windows(val_clips, cfg, mcfg, stride=args.val_stride,
+                                 canonical_bones=bones)
     say(f"{args.model}: {len(train_clips)} train clips, {len(train['inputs'])} windows; "
         f"{len(val_clips)} validation clips, {len(val['inputs'])} windows "
         f"({time.time() - t0:.1f} s)", flush=True)
     d_in = train["inputs"].shape[-1]
+    init = load_checkpoint(args.init) if args.init else None
+    hp["future_pad"] = (args.future_pad or (init or {}).get("hp", {}).get("future_pad")
+                        or "velocity")
+    mcfg["future_pad"] = hp["future_pad"]
     model = AttModel(d_in, d_model=hp["d_model"], num_stage=hp["num_stage"],
                      kernel_size=cfg["kernel_size"], dct_n=cfg["dct_n"],
-                     input_n=cfg["input_frames"], output_n=cfg["output_frames"])
-    if args.init:
-        init = load_checkpoint(args.init)
+                     input_n=cfg["input_frames"], output_n=cfg["output_frames"],
+                     future_pad=hp["future_pad"])
+    if init:
         if init["d_in"] == d_in:
             model.load_state_dict(init["state_dict"])
         elif 2 * init["d_in"] == d_in and mcfg.get("dual_window"):
@@ -213,11 +248,13 @@ def run_training(args, hp, group):
         shard_layers(model, 0, 1)                     # global-batch batch norm from here on
         net = torch.nn.parallel.DistributedDataParallel(
             model, device_ids=[dev.index] if dev.type == "cuda" else None)
-    opt = torch.optim.Adam(model.parameters(), lr=args.lr)
-    gamma = GAMMA_END[args.model] ** (1.0 / hp["epochs"])
+    opt = (torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
+           if args.weight_decay else torch.optim.Adam(model.parameters(), lr=args.lr))
+    gamma = (args.lr_end or GAMMA_END[args.model]) ** (1.0 / hp["epochs"])
     n_params = count_parameters(model)
     say(f"  d_model={hp['d_model']} stages={hp['num_stage']} params={n_params} "
-        f"epochs={hp['epochs']} stride={hp['stride']} batch={hp['batch']}"
+        f"epochs={hp['epochs']} stride={hp['stride']} batch={hp['batch']} "
+        f"pad={hp['future_pad']} body={'canonical' if canonical else 'performer'}"
         + (f" (global; {group.world} {dev.type} processes)" if group.launched else ""),
         flush=True)
     log_path = os.path.join(args.out, f"{args.model}_log.jsonl")
@@ -242,6 +279,7 @@ def run_training(args, hp, group):
         say(f"  init {args.init}: val {best:.2f} mm", flush=True)
     rng = np.random.default_rng(args.seed)
     xs, ys = torch.from_numpy(train["inputs"]), torch.from_numpy(train["targets"])
+    mirror = datasets.Mirror(d_in) if args.mirror and args.format == "bvh" else None
     stop = False
     epoch = args.start_epoch - 1
     for epoch in range(args.start_epoch, hp["epochs"] + 1):
@@ -255,15 +293,18 @@ def run_training(args, hp, group):
             if len(batch) < 2:                        # BatchNorm: skip a batch of one
                 continue
             idx = torch.from_numpy(batch)
+            flip = torch.from_numpy(rng.random(len(batch)) < 0.5) if mirror else None
             if group.launched:                        # this rank's share of the global batch
                 rows = group.rows(len(batch))
                 idx = idx[rows]
+                flip = flip[rows] if mirror else None
                 shard_layers(model, rows.start, len(batch))
-            pred = net(xs[idx].to(dev))
+            xb, yb = (xs[idx], ys[idx]) if mirror is None else mirror(xs[idx], ys[idx], flip)
+            pred = net(xb.to(dev))
             if group.launched:                        # DDP averages: the shares add to the mean
-                loss = loss_fn(pred, ys[idx].to(dev), joints, len(batch)) * group.world
+                loss = loss_fn(pred, yb.to(dev), joints, len(batch)) * group.world
             else:
-                loss = loss_fn(pred, ys[idx], joints)
+                loss = loss_fn(pred, yb, joints)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10000.0)
