@@ -19,8 +19,18 @@ the tables and the report say. Frame k = 40*k ms after the last observed pose. `
 evaluates motion re-timed on detected contacts (or on ``--anchors`` for h36m); ``--both``
 writes ``{"original": report, "retimed": report}``. BVH joints come from ``--mapping
 FILE.json`` (a rig mapping preset) when given, else from each file's skeleton structure.
+
+By person: the report's ``groups`` score each group of files of ``models.json``
+``split.groups`` on its own (each known person, CMU subjects; the held-out styles of the
+performers who are also in training), and ``generalisation_gap_400ms`` divides the error
+at 400 ms of the held-out people's walking by that of the held-out styles' walking. ``--body NAME`` scores the clips retargeted
+to another body (:data:`BODY_VARIANTS`: proportions, and rigs that place the spine, neck
+and hips joints elsewhere); ``--bodies`` scores every one and reports each model's
+sensitivity at 400 ms (the largest relative change from the captured body, in mm and per
+unit of body height).
 """
 import argparse
+import fnmatch
 import json
 import os
 import sys
@@ -33,11 +43,12 @@ import _cli  # noqa: E402
 import _cluster  # noqa: E402  (imports no Ray until --ray is used)
 import _repo  # noqa: E402
 
-from deftnet_addon.core import h36m, h36m_clips, h36m_layout, mocap  # noqa: E402
+from deftnet_addon.core import body, h36m, h36m_clips, h36m_layout, mocap  # noqa: E402
 from deftnet_addon.core.anchors import read_anchors               # noqa: E402
 from deftnet_addon.core.config import history_shift, load_config, skeleton_of  # noqa: E402
 from deftnet_addon.core.metrics import mpjpe32_per_window, mpjpe_per_window  # noqa: E402
 from deftnet_addon.core.rig_presets import fit_preset, load_preset  # noqa: E402
+from deftnet_addon.core.skeleton import CANONICAL_JOINTS            # noqa: E402
 
 ALL_MODELS = ("zero_velocity", "constant_velocity", "histrep", "deftnet")
 MOTION_FILES = (".bvh", ".fbx", ".glb", ".gltf")      # --format bvh: FBX/glTF through Blender
@@ -50,6 +61,45 @@ METRIC_32 = ("the paper's 32-joint MPJPE (mm, method.md D.1): the 22 predicted j
              "into the ground-truth 32-joint skeleton (fixed joints from ground truth, "
              "duplicates copied from their predicted partners), mean over all 32 joints of "
              "root-zeroed poses")
+
+
+BODY_VARIANTS = {
+    # name: ({joint: bone-length factor}, {joint: (slide, toward, from)}): the joint slides
+    # by ``slide`` x (toward - from), the rig-placement variants (lengths follow from it)
+    "short": ({"*": 0.85}, {}),
+    "tall": ({"*": 1.15}, {}),
+    "long_legged": ({"knee_l": 1.2, "ankle_l": 1.2, "knee_r": 1.2, "ankle_r": 1.2}, {}),
+    "long_torso": ({"spine": 1.25, "chest": 1.25, "neck": 1.25}, {}),
+    "rig_low_spine_high_neck": ({}, {"spine": (-0.15, "chest", "hips"),
+                                     "neck": (0.15, "head", "chest")}),
+    "rig_high_hips_low_neck": ({}, {"hips": (0.12, "spine", "hips"),
+                                    "neck": (-0.12, "head", "chest")}),
+}
+_J = {name: i for i, name in enumerate(CANONICAL_JOINTS)}
+
+
+def retarget_body(positions, variant):
+    """Canonical positions (F, J, 3) of the same motion on body ``variant``: bone
+    directions kept, lengths scaled (the hips trajectory by the legs' factor, about the
+    first frame's hips on the floor), or joints slid along their chains as another rig
+    places them; ``(positions, height factor)``."""
+    lengths_f, slides = BODY_VARIANTS[variant]
+    p = np.asarray(positions, np.float64).copy()
+    for joint, (slide, toward, start) in slides.items():
+        p[:, _J[joint]] += slide * (p[:, _J[toward]] - p[:, _J[start]])
+    old = body.bone_lengths(p)
+    factor = np.array([lengths_f.get(n, lengths_f.get("*", 1.0)) for n in CANONICAL_JOINTS])
+    new = old * factor
+    floor = p[0, 0].copy()
+    floor[1] = p[0, :, 1].min()
+    out = body.with_bone_lengths(p, new, body.leg_length(new) / body.leg_length(old), floor)
+    return out, float(_height(new) / _height(body.bone_lengths(positions)))
+
+
+def _height(lengths):
+    """Ankle-to-head height of bone lengths (J,) standing straight."""
+    return body.leg_length(lengths) + lengths[[_J[n] for n in ("spine", "chest", "neck",
+                                                                "head")]].sum()
 
 
 def parse(argv=None):
@@ -77,11 +127,17 @@ def parse(argv=None):
     ap.add_argument("--subject", default="S5")
     ap.add_argument("--threads", type=_cli.positive_int, default=2)
     ap.add_argument("--mapping", default=None, help="bvh: rig mapping preset (JSON)")
+    ap.add_argument("--body", default=None, choices=sorted(BODY_VARIANTS),
+                    help="bvh: score the clips retargeted to this body")
+    ap.add_argument("--bodies", action="store_true",
+                    help="bvh: score the captured body and every --body variant")
     _cluster.add_options(ap)
     args = ap.parse_args(argv)
     _cluster.check_options(ap, args)
     if args.ray is not None and args.format != "bvh":
         ap.error("--ray shards the clips of --format bvh; h36m runs in one process")
+    if (args.body or args.bodies) and args.format != "bvh":
+        ap.error("--body/--bodies retarget canonical-joint clips: use --format bvh")
     args.models = [m.strip() for m in args.models.split(",") if m.strip()]
     bad = [m for m in args.models if m not in ALL_MODELS]
     if not args.models:
@@ -150,6 +206,9 @@ def clip_windows(args, cfg, predictor, rel, retimed):
     except ValueError as exc:
         return "skipped", str(exc)
     c.name = rel
+    height = None
+    if args.body:
+        c.positions, height = retarget_body(c.positions, args.body)
     need, shift = shifts_for(args.models, cfg, c.period)
     if need is None:
         return "none", None
@@ -158,6 +217,8 @@ def clip_windows(args, cfg, predictor, rel, retimed):
                                                cfg, args.frames)
     info = {"clip": c.name, "frames": int(len(c.positions)), "period": round(c.period, 2),
             "windows": int(len(ends))}
+    if height is not None:
+        info["height_factor"] = round(height, 4)
     return "ok", (info, errs, rel_errs)
 
 
@@ -271,6 +332,30 @@ def _curves(errs, sel=slice(None)):
             for m, e in errs.items()}
 
 
+def group_curves(cfg, clips_info, errs, rel):
+    """The curves of each group of ``split.groups`` in ``models.json`` (each known person;
+    the training performers' held-out styles; the motion the generalisation gap compares)
+    and that gap per model: error at 400 ms of the group ``split.gap.people`` over that of
+    ``split.gap.styles``."""
+    split = cfg.get("split", {})
+    names = [os.path.basename(c["clip"]) for c in clips_info for _ in range(c["windows"])]
+    out = {}
+    for g, pats in split.get("groups", {}).items():
+        if g == "about":
+            continue
+        sel = np.array([any(fnmatch.fnmatch(n, p) for p in pats) for n in names], dtype=bool)
+        if sel.any():
+            out[g] = {"windows": int(sel.sum()), "mpjpe_mm": _curves(errs, sel),
+                      "mpjpe_root_relative_mm": _curves(rel, sel)}
+    gap_of = split.get("gap", {})
+    people, styles = out.get(gap_of.get("people")), out.get(gap_of.get("styles"))
+    gap = {}
+    if people and styles and len(next(iter(errs.values()))[0]) >= 10:
+        gap = {m: round(v[9] / styles["mpjpe_mm"][m][9], 3)
+               for m, v in people["mpjpe_mm"].items() if v and styles["mpjpe_mm"][m]}
+    return out, gap
+
+
 def run(args, cfg, predictor, retimed):
     frames = args.frames
     items, clips_info = [], []
@@ -319,6 +404,11 @@ def run(args, cfg, predictor, retimed):
               "clips": clips_info}
     if rel is not None:
         report["mpjpe_root_relative_mm"] = _curves(rel)
+    if args.format == "bvh" and w:
+        report["groups"], report["generalisation_gap_400ms"] = group_curves(
+            cfg, clips_info, errs, rel)
+    if args.body:
+        report["body"] = args.body
     if args.format == "h36m":
         report["mpjpe_mm_per_action"] = {a: _curves(errs, groups == a)
                                          for a in sorted(set(groups))}
@@ -386,6 +476,28 @@ def _plot_numpy(reports, path):
         fh.write(png)
 
 
+def body_reports(args, cfg, predictor, retimed, captured):
+    """Every :data:`BODY_VARIANTS` body's curves and each model's sensitivity at 400 ms:
+    the largest |error / captured body's error - 1|, in mm and per unit of body height."""
+    out, sens, sens_h = {}, {}, {}
+    chosen = args.body
+    for variant in BODY_VARIANTS:
+        args.body = variant
+        r = run(args, cfg, predictor, retimed)
+        height = float(np.median([c["height_factor"] for c in r["clips"]]))
+        out[variant] = {"windows": r["windows"], "height_factor": round(height, 3),
+                        "mpjpe_mm": r["mpjpe_mm"],
+                        "mpjpe_root_relative_mm": r["mpjpe_root_relative_mm"]}
+        for m, v in r["mpjpe_mm"].items():
+            if v and len(v) >= 10:
+                ratio = v[9] / captured["mpjpe_mm"][m][9]
+                sens[m] = max(sens.get(m, 0.0), abs(ratio - 1.0))
+                sens_h[m] = max(sens_h.get(m, 0.0), abs(ratio / height - 1.0))
+    args.body = chosen
+    return {"variants": out, "sensitivity_400ms": {m: round(v, 4) for m, v in sens.items()},
+            "sensitivity_400ms_per_height": {m: round(v, 4) for m, v in sens_h.items()}}
+
+
 def predictor_for(args):
     """The ONNX predictor of the learned models asked for (None when there are none)."""
     learned = [m for m in args.models if m in ("histrep", "deftnet")]
@@ -406,6 +518,8 @@ def main(argv=None):
     for rt in variants:
         name = "retimed" if rt else "original"
         rep = reports[name] = run(args, cfg, predictor, rt)
+        if args.bodies:
+            rep["bodies"] = body_reports(args, cfg, predictor, rt, rep)
         if rep["windows"] == 0:
             raise SystemExit(
                 f"error: no {name} window under {args.data} has the history and {args.frames} "
