@@ -16,6 +16,7 @@ part of the task's result, never raised, so it is reported once. Ctrl-C cancels 
 shuts a local cluster down and exits 130 (:class:`Interrupted`).
 """
 import argparse
+import contextlib
 import os
 import signal
 import socket
@@ -107,6 +108,21 @@ def _start(ray, args):
                            f"{_cli.one_line(err)}") from None
 
 
+@contextlib.contextmanager
+def session(args):
+    """One cluster for every :func:`run` inside (``args.ray`` None: nothing to start), so a
+    script that runs several batches (evaluate.py ``--both``, ``--bodies``) starts it once."""
+    if args.ray is None:
+        yield
+        return
+    ray = import_ray()
+    _start(ray, args)
+    try:
+        yield
+    finally:
+        ray.shutdown()
+
+
 def run(args, script: str, setup, tasks: list, on_done) -> list:
     """Run ``tasks`` as ``script``'s ``run_task`` on the cluster named by ``args.ray`` (each
     worker's state from ``worker_state(setup)``); the results in task order, each ``(result,
@@ -116,8 +132,10 @@ def run(args, script: str, setup, tasks: list, on_done) -> list:
     ray = import_ray()
     pending = []
     stop = _CtrlC()
+    own = not ray.is_initialized()            # else inside session(): its cluster stays up
     try:
-        _start(ray, args)
+        if own:
+            _start(ray, args)
         stop.install()                        # after ray.init, which sets handlers of its own
         remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_worker_task)
         refs = [remote.remote(script, setup, task) for task in tasks]
@@ -142,7 +160,8 @@ def run(args, script: str, setup, tasks: list, on_done) -> list:
         raise Interrupted(f"interrupted; cancelled {len(pending)} unfinished tasks") from None
     finally:
         stop.uninstall()
-        ray.shutdown()
+        if own:
+            ray.shutdown()
 
 
 class _CtrlC:

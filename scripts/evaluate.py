@@ -515,17 +515,19 @@ def main(argv=None):
     t0 = time.time()
     variants = [False, True] if args.both else [args.retimed]
     reports = {}
-    for rt in variants:
-        name = "retimed" if rt else "original"
-        rep = reports[name] = run(args, cfg, predictor, rt)
-        if args.bodies:
-            rep["bodies"] = body_reports(args, cfg, predictor, rt, rep)
-        if rep["windows"] == 0:
-            raise SystemExit(
-                f"error: no {name} window under {args.data} has the history and {args.frames} "
-                f"future frames that {', '.join(args.models)} need (HistRep: "
-                f"{cfg['input_frames']} frames at {cfg['fps']:g} fps; DeFT-Net: that plus one "
-                "gait cycle + offset); use longer clips, fewer --frames or drop deftnet")
+    with _cluster.session(args):
+        for rt in variants:
+            name = "retimed" if rt else "original"
+            rep = reports[name] = run(args, cfg, predictor, rt)
+            if rep["windows"] == 0:
+                raise SystemExit(
+                    f"error: no {name} window under {args.data} has the history and "
+                    f"{args.frames} future frames that {', '.join(args.models)} need (HistRep: "
+                    f"{cfg['input_frames']} frames at {cfg['fps']:g} fps; DeFT-Net: that plus "
+                    "one gait cycle + offset); use longer clips, fewer --frames or drop deftnet")
+            if args.bodies:
+                rep["bodies"] = body_reports(args, cfg, predictor, rt, rep)
+    for name, rep in reports.items():
         if rep["skeleton"] == h36m_layout.SKELETON:
             what = f"the paper's 32-joint MPJPE (mm), {args.subject}, 256 windows per action"
         elif args.format == "h36m":

@@ -53,9 +53,10 @@ def load_clips(data_dir, split, part, retimed, files=None, model_fps=25.0, log=p
                 clip = str(exc)
             if kept:
                 os.makedirs(cache, exist_ok=True)
-                with open(kept + ".part", "wb") as fh:
+                part = f"{kept}.{os.getpid()}.part"            # two runs may fill one cache
+                with open(part, "wb") as fh:
                     pickle.dump(clip, fh)
-                os.replace(kept + ".part", kept)
+                os.replace(part, kept)
         if isinstance(clip, str):
             log(f"  skipped {rel}: {clip}")
         else:
