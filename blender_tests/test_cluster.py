@@ -267,12 +267,13 @@ def test_evaluate_sharded_by_clip_gives_the_serial_figures(cluster, tmp_path, em
     for extra in ([], ["--ray", cluster]):
         report = tmp_path / f"eval-{len(reports)}.json"
         proc = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "evaluate.py"),
-                               "--data", str(data), "--all-files", "--frames", "10",
+                               "--data", str(data), "--all-files", "--frames", "10", "--both",
                                "--models", "zero_velocity,constant_velocity",
                                "--report", str(report), *extra],
                               env=batch_env(tmp_path), capture_output=True, text=True,
                               timeout=600)
         assert proc.returncode == 0, proc.stdout + proc.stderr
         reports.append(json.loads(report.read_text()))
-    assert reports[0] == reports[1]
-    assert len(reports[0]["clips"]) == 2 and reports[0]["windows"] > 0
+    assert reports[0] == reports[1]                  # --both: two batches on one cluster
+    assert len(reports[0]["original"]["clips"]) == 2 and reports[0]["original"]["windows"] > 0
+    assert reports[0]["retimed"]["windows"] > 0
