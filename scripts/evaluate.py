@@ -30,6 +30,7 @@ sensitivity at 400 ms (the largest relative change from the captured body, in mm
 unit of body height).
 """
 import argparse
+import dataclasses
 import fnmatch
 import json
 import os
@@ -167,11 +168,24 @@ def blender_clip(path, cfg, retimed, mapping=None):
         1000.0 * bpy.context.scene.unit_settings.scale_length, np.array(obj.matrix_world), 2)
 
 
+_LOADED = {}
+
+
 def load_clip(path, cfg, retimed, mapping=None):
-    """A Clip of a BVH (read directly) or of an FBX/glTF (through Blender)."""
-    if path.lower().endswith(".bvh"):
-        return mocap.load_bvh_clip(path, cfg["fps"], retimed, mapping=mapping)
-    return blender_clip(path, cfg, retimed, mapping)
+    """A Clip of a BVH (read directly) or of an FBX/glTF (through Blender), a fresh copy of
+    the one this process read before (``--bodies`` scores every clip seven times)."""
+    key = (os.path.abspath(path), retimed, json.dumps(mapping, sort_keys=True))
+    if key not in _LOADED:
+        try:
+            if path.lower().endswith(".bvh"):
+                _LOADED[key] = mocap.load_bvh_clip(path, cfg["fps"], retimed, mapping=mapping)
+            else:
+                _LOADED[key] = blender_clip(path, cfg, retimed, mapping)
+        except ValueError as exc:
+            _LOADED[key] = exc
+    if isinstance(_LOADED[key], ValueError):
+        raise _LOADED[key]
+    return dataclasses.replace(_LOADED[key])
 
 
 def bvh_files(args, cfg):
