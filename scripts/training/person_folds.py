@@ -5,10 +5,12 @@
 
 The people are the groups named in ``models.json`` ``split.people`` (CMU subjects: each
 subject is one person). Fold *p* trains on every Bandai-Namco training style and every
-other person, stops early on the Bandai-Namco validation styles, and scores person *p*,
-all of their clips, original and re-timed, with ``scripts/evaluate.py`` (zero velocity,
-constant velocity and the fold's HistRep on the same windows). Writes DIR/<person>/ (the
-fold's model, log and report) and DIR/folds.json (each person's curves).
+other person, stops early on the Bandai-Namco validation styles, and scores person *p*
+(all of their clips) and the Bandai-Namco test styles, original and re-timed, with
+``scripts/evaluate.py`` (zero velocity, constant velocity and the fold's HistRep on the
+same windows), so each fold has its own generalisation gap: the person's error at 400 ms
+over the held-out styles' walking. Writes DIR/<person>/ (the fold's model, log and report)
+and DIR/folds.json (each person's curves and gaps).
 """
 import argparse
 import json
@@ -29,7 +31,7 @@ def fold_split(split, person):
     people = split["people"]
     others = [pat for p in people if p != person for pat in groups[p]]
     mine = set(pat for p in people for pat in groups[p])
-    return {"test": list(groups[person]),
+    return {"test": list(groups[person]) + [pat for pat in split["test"] if pat not in mine],
             "validation": [pat for pat in split["validation"] if pat not in mine],
             "train": [pat for pat in split["train"] if pat not in mine] + others}
 
@@ -68,10 +70,13 @@ def main(argv=None):
                                 "--both", "--threads", "1",
                                 "--models", "zero_velocity,constant_velocity,histrep",
                                 "--report", os.path.join(folder, "evaluation.json")])
-        summary[person] = {"val_mpjpe_mm": fit["val_mpjpe_mm"], "best_epoch": fit["best_epoch"],
-                           **{name: {"windows": r["windows"], "mpjpe_mm": r["mpjpe_mm"],
-                                     "mpjpe_root_relative_mm": r["mpjpe_root_relative_mm"]}
-                              for name, r in report.items()}}
+        styles = split["gap"]["styles"]
+        summary[person] = {"val_mpjpe_mm": fit["val_mpjpe_mm"], "best_epoch": fit["best_epoch"]}
+        for name, r in report.items():
+            mine, base = r["groups"].get(person), r["groups"].get(styles)
+            summary[person][name] = {"person": mine, styles: base, "gap_400ms": {
+                m: round(v[9] / base["mpjpe_mm"][m][9], 3)
+                for m, v in mine["mpjpe_mm"].items()} if mine and base else None}
         with open(os.path.join(args.out, "folds.json"), "w", encoding="utf-8") as fh:
             json.dump(summary, fh, indent=1)
     return summary
