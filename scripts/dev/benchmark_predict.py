@@ -19,6 +19,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__)))) 
 import _repo  # noqa: E402
 
 from deftnet_addon.core.bvh import read_bvh                  # noqa: E402
+from deftnet_addon.core.config import canonical_bones        # noqa: E402
 from deftnet_addon.core.features import canonical_positions, resample, world_to_yup_mm  # noqa: E402
 from deftnet_addon.core.predict import Predictor, onnxruntime_version  # noqa: E402
 from deftnet_addon.core.windows import model_inputs          # noqa: E402
@@ -59,10 +60,11 @@ def main(argv=None):
             shift = pred.shift_for(model, period)
             need = pred.frames_needed(model, period)
             hist = yup[None, :need]
-            x, _ = model_inputs(hist, pred.n_input, shift)
+            bones = canonical_bones(pred.config, model)          # body-invariant models
+            x, _ = model_inputs(hist, pred.n_input, shift, canonical_bones=bones)
             graph = median_ms(lambda: pred.run(model, x), args.repeats)
-            single = median_ms(lambda: pred.run(model, model_inputs(hist, pred.n_input, shift)[0]),
-                               args.repeats)
+            single = median_ms(lambda: pred.run(model, model_inputs(
+                hist, pred.n_input, shift, canonical_bones=bones)[0]), args.repeats)
             roll = median_ms(lambda: pred.rollout_yup(model, hist, 25, shift), args.repeats // 2)
             bake_runs = []
             for _ in range(4):                   # first run warms up the allocator
