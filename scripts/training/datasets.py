@@ -136,11 +136,11 @@ class Mirror:
 
     def __init__(self, channels):
         import torch
-        j = len(CANONICAL_JOINTS)
-        index = [w * 3 * j + 3 * LEFT_RIGHT_SWAP[k] + a
-                 for w, rest in (divmod(c, 3 * j) for c in range(channels))
-                 for k, a in (divmod(rest, 3),)]
-        self.index = torch.tensor(index)
+        per_window = 3 * len(CANONICAL_JOINTS)
+        swap = np.array([3 * LEFT_RIGHT_SWAP[k] + a for k in range(len(CANONICAL_JOINTS))
+                         for a in range(3)])
+        self.index = torch.from_numpy(np.concatenate(
+            [w * per_window + swap for w in range(channels // per_window)]))
         self.sign = torch.tensor([-1.0, 1.0, 1.0] * (channels // 3))
         self.joints = torch.tensor(LEFT_RIGHT_SWAP)
         self.sign3 = torch.tensor([-1.0, 1.0, 1.0])
