@@ -46,7 +46,7 @@ def parity(head, path, inputs, tol=1e-3, batch=64):
 
 def main(argv=None):
     import datasets
-    from deftnet_addon.core.config import load_config
+    from deftnet_addon.core.config import canonical_bones, load_config
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--checkpoint", required=True)
     ap.add_argument("--model", choices=("histrep", "deftnet"), required=True)
@@ -58,13 +58,15 @@ def main(argv=None):
     hp = state["hp"]
     model = AttModel(state["d_in"], d_model=hp["d_model"], num_stage=hp["num_stage"],
                      kernel_size=cfg["kernel_size"], dct_n=cfg["dct_n"],
-                     input_n=cfg["input_frames"], output_n=cfg["output_frames"])
+                     input_n=cfg["input_frames"], output_n=cfg["output_frames"],
+                     future_pad=hp.get("future_pad", "last"))     # first-release checkpoints
     model.load_state_dict(state["state_dict"])
     model.eval()
     mcfg = cfg["models"][args.model]
     clips = datasets.load_clips(args.data, cfg["split"], "validation",
                                 retimed=bool(mcfg.get("dual_window")))
-    val = datasets.build_windows(clips, cfg, mcfg, stride=5)
+    val = datasets.build_windows(clips, cfg, mcfg, stride=5,
+                                 canonical_bones=canonical_bones(cfg, args.model))
     head = export(model, 3 * len(cfg["joints"]), args.out, val["inputs"])
     print(f"exported {args.out}; parity max abs diff "
           f"{parity(head, args.out, val['inputs'][:512]):.2e} mm")

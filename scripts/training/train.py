@@ -350,6 +350,9 @@ def run_training(args, hp, group):
                    "val_clips": len(val_clips), "train_seconds": round(train_s, 1),
                    "threads": args.threads, "onnx_parity_max_abs_mm": diff,
                    "init": args.init, "start_epoch": args.start_epoch,
+                   "augment_copies": args.augment if args.format == "bvh" else 0,
+                   "mirror": bool(mirror), "weight_decay": args.weight_decay,
+                   "lr_end": args.lr_end or GAMMA_END[args.model], "split_file": args.split,
                    "data_format": args.format, "torch": torch.__version__,
                    "processes": group.world, "device": dev.type}
         out_cfg_path = os.path.join(args.out, "models.json")
