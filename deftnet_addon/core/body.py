@@ -20,13 +20,13 @@ LEG_JOINTS = tuple(_J[n] for n in ("hip_l", "knee_l", "ankle_l", "hip_r", "knee_
 """Joints whose bones (to their parents) make up the legs: hips -> hip -> knee -> ankle."""
 
 
+_PARENT_INDEX = np.maximum(np.asarray(CANONICAL_PARENTS), 0)      # the root: itself
+
+
 def bone_vectors(positions: ArrayLike) -> np.ndarray:
     """Each joint minus its parent (..., J, 3); the root's row is zero."""
     p = np.asarray(positions, dtype=np.float64)
-    parents = np.asarray(CANONICAL_PARENTS)
-    v = p - p[..., np.maximum(parents, 0), :]
-    v[..., parents < 0, :] = 0.0
-    return v
+    return p - p[..., _PARENT_INDEX, :]
 
 
 def bone_lengths(positions: ArrayLike) -> np.ndarray:
@@ -39,28 +39,36 @@ def leg_length(lengths: ArrayLike) -> np.ndarray:
     return np.asarray(lengths, dtype=np.float64)[..., list(LEG_JOINTS)].sum(axis=-1) / 2.0
 
 
+def _ancestor_matrix(parents):
+    """(J, J) with 1 where joint k's bone lies on the path from the root to joint j."""
+    a = np.zeros((len(parents), len(parents)))
+    for j in range(len(parents)):
+        k = j
+        while parents[k] >= 0:
+            a[j, k] = 1.0
+            k = parents[k]
+    return a
+
+
+_ANCESTORS = _ancestor_matrix(CANONICAL_PARENTS)
+
+
 def with_bone_lengths(positions: ArrayLike, lengths: ArrayLike, root_scale: ArrayLike = 1.0,
                       origin: ArrayLike | None = None) -> np.ndarray:
     """Positions (..., F, J, 3) rebuilt with bone ``lengths`` (..., J), directions kept.
 
     The root (hips) moves ``root_scale`` (...) times as far from ``origin`` (..., 3; default
     zero: the model frame's origin, the last observed hips). A bone of zero length keeps
-    zero length.
+    zero length. Every joint is the root plus the bones on its path (one matrix product).
     """
     p = np.asarray(positions, dtype=np.float64)
     lengths = np.asarray(lengths, dtype=np.float64)[..., None, :, None]      # (..., 1, J, 1)
     scale = np.asarray(root_scale, dtype=np.float64)[..., None, None]       # (..., 1, 1)
     o = (np.zeros(3) if origin is None else np.asarray(origin, np.float64))[..., None, :]
     v = bone_vectors(p)
-    norm = np.linalg.norm(v, axis=-1, keepdims=True)
-    unit = np.divide(v, norm, out=np.zeros_like(v), where=norm > 1e-9)
-    scaled = unit * lengths
-    out = np.empty_like(p)
-    out[..., 0, :] = o + scale * (p[..., 0, :] - o)
-    for j, parent in enumerate(CANONICAL_PARENTS):
-        if parent >= 0:                                  # parents precede their children
-            out[..., j, :] = out[..., parent, :] + scaled[..., j, :]
-    return out
+    unit = v / np.maximum(np.sqrt((v * v).sum(axis=-1, keepdims=True)), 1e-9)
+    root = o + scale * (p[..., 0, :] - o)                                    # (..., F, 3)
+    return root[..., None, :] + _ANCESTORS @ (unit * lengths)
 
 
 @dataclass

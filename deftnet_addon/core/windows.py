@@ -50,19 +50,21 @@ def model_inputs(history: ArrayLike, n_input: int, shifts: ArrayLike | None = No
     if h < need:
         raise HistoryError(f"history too short: the model needs {need} frames at the model "
                            f"rate, got {h}")
-    body = (None if canonical_bones is None
-            else body_norm(history, canonical_bones, performer_bones))
-    ref = history[:, -1]
-    if body is not None:            # the heading of the canonical body's pose: invariant too
-        hips = ref[:, :1]
-        ref = body.to_canonical((ref - hips)[:, None])[:, 0] + hips
-    frame = (model_frame_from_yup(ref, up_axis, unit_to_mm) if reframe
+    body = None
+    if canonical_bones is not None:
+        # the whole history on the canonical body once, about the last hips (the model
+        # frame's origin; the map commutes with the frame's rotation), so the heading
+        # below is the canonical pose's as well
+        body = body_norm(history, canonical_bones, performer_bones)
+        hips = history[:, -1:, :1]
+        history = body.to_canonical(history - hips) + hips
+    frame = (model_frame_from_yup(history[:, -1], up_axis, unit_to_mm) if reframe
              else identity_frame(b, up_axis, unit_to_mm))
     frame.body = body
-    w1 = frame.normalise(frame.yup_to_model(history[:, h - n_input:]))
+    w1 = frame.yup_to_model(history[:, h - n_input:])
     if shifts is None:
         return flatten(w1), frame
     shifts = np.broadcast_to(np.asarray(shifts, dtype=np.int64), (b,))
     idx = (h - n_input + np.arange(n_input))[None, :] - shifts[:, None]     # (B, N)
-    w2 = frame.normalise(frame.yup_to_model(history[np.arange(b)[:, None], idx]))
+    w2 = frame.yup_to_model(history[np.arange(b)[:, None], idx])
     return np.concatenate((flatten(w1), flatten(w2)), axis=-1), frame
