@@ -80,9 +80,9 @@ def test_rollout_first_pass_is_the_ten_frame_prediction(predictor, clip_world):
     world, fps = clip_world
     yup = features.world_to_yup_mm(features.resample(world, fps, 25.0), 2, 1000.0)[None, :100]
     for model, shift in (("histrep", None), ("deftnet", 30)):
-        x, frame = windows.model_inputs(yup, 50, shift)
-        ten = frame.to_world(features.unflatten(predictor.run(model, x)))
-        ten_yup = features.world_to_yup_mm(ten, frame.up_axis, frame.unit_to_mm)
+        bones = config.canonical_bones(predictor.config, model)
+        x, frame = windows.model_inputs(yup, 50, shift, canonical_bones=bones)
+        ten_yup = frame.model_to_yup(frame.denormalise(features.unflatten(predictor.run(model, x))))
         roll = predictor.rollout_yup(model, yup, 25, shift)
         assert roll.shape == (1, 25, 19, 3)
         assert np.abs(roll[:, :10] - ten_yup).max() < 1e-3
