@@ -147,12 +147,16 @@ class AttModel(nn.Module):
     """Attention over DCT sub-sequences + GCN. Returns (B, M+T, D): M reconstructed, T future.
 
     ``future_pad``: what the T future frames of the residual base hold: ``"last"`` (the
-    paper: the last observed pose repeated) or ``"velocity"`` (constant-velocity
+    paper: the last observed pose repeated), ``"velocity"`` (constant-velocity
     extrapolation of the last two poses), so the network learns a correction of the trivial
-    forecast and its first frames continue the observed motion.
+    forecast and its first frames continue the observed motion, or ``"hips_velocity"``
+    (the whole pose carried along at the hips' velocity, each joint's own velocity relative
+    to the hips damped by half per frame: the trajectory continues, the limbs do not fly off).
+    Canonical-joint layout: the hips are the first joint of each window.
     """
 
-    FUTURE_PADS = ("last", "velocity")
+    FUTURE_PADS = ("last", "velocity", "hips_velocity")
+    LIMB_DAMPING = 0.5
 
     def __init__(self, in_features, d_model=256, num_stage=12, kernel_size=10, dct_n=20,
                  input_n=50, output_n=10, p_dropout=0.3, future_pad="last"):
@@ -180,6 +184,14 @@ class AttModel(nn.Module):
         steps = [0.0] * kernel_size + [float(i) for i in range(1, output_n + 1)]
         self.register_buffer("pad_steps", torch.tensor(steps).reshape(-1, 1),
                              persistent=False)                      # (L, 1)
+        d = self.LIMB_DAMPING
+        damped = [0.0] * kernel_size + [sum(d ** j for j in range(1, i + 1))
+                                        for i in range(1, output_n + 1)]
+        self.register_buffer("pad_damped", torch.tensor(damped).reshape(-1, 1),
+                             persistent=False)                      # (L, 1)
+        window = 57 if in_features % 57 == 0 else in_features      # the hips of each window
+        hips = [c - c % window + c % 3 for c in range(in_features)]
+        self.register_buffer("pad_hips", torch.tensor(hips, dtype=torch.long), persistent=False)
         self.vn = vn
 
     def forward(self, src):
@@ -195,8 +207,13 @@ class AttModel(nn.Module):
         att = score / torch.sum(score, dim=2, keepdim=True)
         u = torch.matmul(att, value).reshape(b, d, k)                   # (B, D, K)
         pad = torch.index_select(src, 1, self.pad_idx)                  # (B, L, D)
-        if self.future_pad == "velocity":
-            pad = pad + self.pad_steps * (src[:, n - 1:n] - src[:, n - 2:n - 1])
+        if self.future_pad != "last":
+            v = src[:, n - 1:n] - src[:, n - 2:n - 1]                   # (B, 1, D)
+            if self.future_pad == "velocity":
+                pad = pad + self.pad_steps * v
+            else:
+                v_hips = torch.index_select(v, 2, self.pad_hips)
+                pad = pad + self.pad_steps * v_hips + self.pad_damped * (v - v_hips)
         pad_dct = torch.matmul(self.dct, pad).transpose(1, 2)           # (B, D, K)
         g = self.gcn(torch.cat((pad_dct, u), dim=2))[:, :, :k]          # (B, D, K)
         return torch.matmul(self.idct, g.transpose(1, 2))               # (B, L, D)

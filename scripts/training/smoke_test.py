@@ -143,22 +143,33 @@ def widened_start(data, out):
 
 
 def velocity_pad_base():
-    """With a zero correction the velocity-padded model forecasts constant velocity exactly
-    (20 DCT coefficients of 20 frames: nothing is truncated)."""
+    """With a zero correction a velocity-padded model forecasts its base exactly (20 DCT
+    coefficients of 20 frames: nothing is truncated): constant velocity, or the pose carried
+    at the hips' velocity with each joint's own velocity damped (``hips_velocity``)."""
     import torch
     from models import AttModel
-    model = AttModel(57, d_model=32, num_stage=1, future_pad="velocity")
-    with torch.no_grad():
-        model.gcn.gc7.weight.zero_()
-        model.gcn.gc7.bias.zero_()
-    model.eval()
-    x = torch.randn(3, 50, 57, dtype=torch.float32) * 300.0
-    with torch.no_grad():
-        y = model(x)[:, 10:]
-    cv = x[:, -1:] + torch.arange(1, 11).reshape(1, -1, 1) * (x[:, -1:] - x[:, -2:-1])
-    diff = float((y - cv).abs().max())
-    assert diff < 1e-2, diff
-    return f"velocity pad: a zero correction is constant velocity to {diff:.1e} mm"
+    worst = 0.0
+    for pad, channels in (("velocity", 57), ("hips_velocity", 57), ("hips_velocity", 114)):
+        model = AttModel(channels, d_model=32, num_stage=1, future_pad=pad)
+        with torch.no_grad():
+            model.gcn.gc7.weight.zero_()
+            model.gcn.gc7.bias.zero_()
+        model.eval()
+        x = torch.randn(3, 50, channels, dtype=torch.float32) * 300.0
+        with torch.no_grad():
+            y = model(x)[:, 10:]
+        v = x[:, -1] - x[:, -2]
+        k = torch.arange(1, 11, dtype=torch.float32).reshape(1, -1, 1)
+        if pad == "velocity":
+            base = x[:, -1:] + k * v[:, None]
+        else:
+            hips = v.reshape(3, -1, 19, 3)[:, :, :1].expand(3, channels // 57, 19, 3)
+            hips = hips.reshape(3, channels)
+            damped = torch.tensor([sum(0.5 ** j for j in range(1, i + 1)) for i in range(1, 11)])
+            base = x[:, -1:] + k * hips[:, None] + damped.reshape(1, -1, 1) * (v - hips)[:, None]
+        worst = max(worst, float((y - base).abs().max()))
+    assert worst < 1e-2, worst
+    return f"velocity pads: a zero correction is the pad's base to {worst:.1e} mm"
 
 
 def mirror_and_body_augmentation(data):
