@@ -23,9 +23,9 @@ FILE.json`` (a rig mapping preset) when given, else from each file's skeleton st
 By person: the report's ``groups`` score each group of files of ``models.json``
 ``split.groups`` on its own (each known person, CMU subjects; the held-out styles of the
 performers who are also in training), and ``generalisation_gap_400ms`` divides the error
-at 400 ms of the held-out people's walking by that of the held-out styles' walking. ``--body NAME`` scores the clips retargeted
-to another body (:data:`BODY_VARIANTS`: proportions, and rigs that place the spine, neck
-and hips joints elsewhere); ``--bodies`` scores every one and reports each model's
+at 400 ms of the held-out people's walking by that of the held-out styles' walking.
+``--body NAME`` scores the clips retargeted to another body (:data:`BODY_VARIANTS`:
+proportions, and rigs that place the spine, neck and hips joints elsewhere); ``--bodies`` scores every one and reports each model's
 sensitivity at 400 ms (the largest relative change from the captured body, in mm and per
 unit of body height).
 """

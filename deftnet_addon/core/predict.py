@@ -214,12 +214,16 @@ class Predictor:
                 f"history too short for {model}: needs {need} frames at {self.fps:g} fps "
                 f"({(need - 1) / self.fps:.2f} s, {int(np.ceil((need - 1) * fps / self.fps)) + 1} "
                 f"frames at {fps:g} fps), got {hist.shape[1]}")
-        span = int(np.ceil((need - 1) * fps / self.fps - 1e-9)) + 1   # source frames of history
+        back = self._source_frames_back(need, fps)
         fut = self.rollout_yup(model, hist[:, -need:], frames, shift,
-                               body.bone_lengths(np.moveaxis(yup[-span:], 0, 1)))
+                               body.bone_lengths(np.moveaxis(yup[-back - 1:], 0, 1)))
         world = yup_mm_to_world(fut, up_axis, unit_to_mm)
         times = np.arange(1, world.shape[1] + 1) / self.fps
         return Prediction(world[0] if single else world, times, self.fps, info)
+
+    def _source_frames_back(self, need, fps):
+        """Source frames (at ``fps``) a history of ``need`` model frames reaches back."""
+        return int(np.ceil((need - 1) * fps / self.fps - 1e-9))
 
     def predict_action(self, positions, fps, model="deftnet", at=None, period=None,
                        contacts=None, frames=None, up_axis=2, unit_to_mm=1000.0, batch=32):
@@ -242,11 +246,10 @@ class Predictor:
             shift = self.shift_for(model, p)
             info.update(period=p, period_source=src, shift=shift)
         need = required_history(self.n_input, shift)
-        span = (need - 1) * fps / self.fps                    # source frames of history
-        first = int(np.ceil(span - 1e-9))
+        first = self._source_frames_back(need, fps)
         at = np.arange(first, len(pos)) if at is None else np.asarray(at, dtype=np.int64)
         at = at[at >= first]
-        span = np.arange(-first, 1)                           # each history's source frames
+        offsets = np.arange(-first, 1)                        # each history's source frames
         if len(at) == 0:
             raise HistoryError(f"action too short for {model}: needs {first + 1} frames at "
                                f"{fps:g} fps")
@@ -262,7 +265,7 @@ class Predictor:
             hist = yup[lo[sl]] * (1 - w[sl]) + yup[hi[sl]] * w[sl]
             # the performer's bones: medians over the history's source frames, as predict()
             # measures them (a canonical bone spanning several rig bones changes length)
-            bones = body.bone_lengths(yup[at[sl, None] + span[None, :]])
+            bones = body.bone_lengths(yup[at[sl, None] + offsets[None, :]])
             out.append(self.rollout_yup(model, hist, frames, shift, bones))
         fut = yup_mm_to_world(np.concatenate(out), up_axis, unit_to_mm)
         times = np.arange(1, fut.shape[1] + 1) / self.fps

@@ -53,10 +53,10 @@ def load_clips(data_dir, split, part, retimed, files=None, model_fps=25.0, log=p
                 clip = str(exc)
             if kept:
                 os.makedirs(cache, exist_ok=True)
-                part = f"{kept}.{os.getpid()}.part"            # two runs may fill one cache
-                with open(part, "wb") as fh:
+                partial = f"{kept}.{os.getpid()}.part"         # two runs may fill one cache
+                with open(partial, "wb") as fh:
                     pickle.dump(clip, fh)
-                os.replace(part, kept)
+                os.replace(partial, kept)
         if isinstance(clip, str):
             log(f"  skipped {rel}: {clip}")
         else:
