@@ -411,6 +411,74 @@ def test_evaluate_maps_cmu_original_naming_and_takes_a_mapping(tmp_path):
                                 os.path.join(presets, "smpl.json")])
 
 
+@needs_mocap
+def test_retarget_body_keeps_directions_and_scales_the_bones():
+    """``evaluate.py``'s new bodies: every bone keeps its direction and gets the captured
+    body's length times the variant's factor (only the named bones change), the hips
+    trajectory follows the legs; a rig variant slides the joint along its chain."""
+    from deftnet_addon.core import body
+    from deftnet_addon.core.config import load_config
+    from deftnet_addon.core.skeleton import CANONICAL_JOINTS
+    evaluate = load_script("evaluate")
+    clip = evaluate.load_clip(os.path.join(MOCAP, "cmu_cc", "003_01.bvh"), load_config(), False)
+    p = clip.positions
+    unit = lambda q: body.bone_vectors(q)[:, 1:] / np.linalg.norm(
+        body.bone_vectors(q)[:, 1:], axis=-1, keepdims=True)
+    legs = {"knee_l", "ankle_l", "knee_r", "ankle_r"}
+    for variant, factor, height in (("tall", lambda n: 1.15, 1.15),
+                                    ("long_legged", lambda n: 1.2 if n in legs else 1.0, None)):
+        q, h = evaluate.retarget_body(p, variant)
+        np.testing.assert_allclose(unit(q), unit(p), atol=1e-9)
+        want = np.array([factor(n) for n in CANONICAL_JOINTS]) * body.bone_lengths(p)
+        lengths = np.linalg.norm(body.bone_vectors(q), axis=-1)      # every frame, rigid
+        np.testing.assert_allclose(lengths[:, 1:], np.broadcast_to(want[1:], lengths[:, 1:].shape),
+                                   rtol=1e-9)
+        travel = lambda x: np.linalg.norm(np.diff(x[:, 0, [0, 2]], axis=0), axis=-1).sum()
+        leg = body.leg_length(body.bone_lengths(q)) / body.leg_length(body.bone_lengths(p))
+        assert travel(q) == pytest.approx(leg * travel(p), rel=1e-9)
+        if height:
+            assert h == pytest.approx(height, rel=1e-9)
+        else:
+            assert 1.05 < h < 1.2
+    q, h = evaluate.retarget_body(p, "rig_low_spine_high_neck")   # to the bones' jitter:
+    j = {n: i for i, n in enumerate(CANONICAL_JOINTS)}             # the body is made rigid
+    slid = p[:, j["spine"]] - 0.15 * (p[:, j["chest"]] - p[:, j["hips"]])
+    assert np.linalg.norm(q[:, j["spine"]] - slid, axis=-1).max() < 2.0
+    assert np.linalg.norm(q[:, j["spine"]] - p[:, j["spine"]], axis=-1).min() > 20.0
+    np.testing.assert_allclose(q[:, j["hips"]], p[:, j["hips"]], atol=1e-9)
+    assert np.linalg.norm(q[:, [j["chest"], j["head"]]] - p[:, [j["chest"], j["head"]]],
+                          axis=-1).max() < 5.0
+    assert h == pytest.approx(1.0, abs=0.01)
+
+
+@needs_mocap
+def test_evaluate_bodies_reports_each_body_and_the_sensitivities(tmp_path):
+    """``--bodies``: every variant scored on the same windows; a body 15 % taller moves
+    15 % farther, so the trivial forecasts' errors grow by that (to the captured bones'
+    frame-to-frame jitter, which the retargeted rigid body drops): sensitivity at least 15 %
+    in mm, none per unit of motion; every model has all three sensitivities."""
+    shutil.copy(os.path.join(MOCAP, "cmu_cc", "003_01.bvh"), tmp_path / "walk.bvh")
+    evaluate = load_script("evaluate")
+    rep = evaluate.main(["--data", str(tmp_path), "--format", "bvh", "--all-files",
+                         "--threads", "1", "--models", "zero_velocity,constant_velocity,histrep",
+                         "--bodies", "--report", str(tmp_path / "bodies.json")])
+    bodies = rep["bodies"]
+    assert set(bodies["variants"]) == set(evaluate.BODY_VARIANTS)
+    assert all(v["windows"] == rep["windows"] for v in bodies["variants"].values())
+    tall = bodies["variants"]["tall"]
+    assert tall["height_factor"] == pytest.approx(1.15, abs=1e-3)
+    for m in ("zero_velocity", "constant_velocity"):
+        np.testing.assert_allclose(tall["mpjpe_mm"][m], 1.15 * np.array(rep["mpjpe_mm"][m]),
+                                   rtol=1e-3, atol=0.1)
+    for key in ("sensitivity_400ms", "sensitivity_400ms_per_height",
+                "sensitivity_400ms_per_motion"):
+        assert set(bodies[key]) == {"zero_velocity", "constant_velocity", "histrep"}, key
+    assert bodies["sensitivity_400ms"]["zero_velocity"] >= 0.15 - 1e-6
+    assert bodies["sensitivity_400ms_per_motion"]["zero_velocity"] == 0.0
+    assert 0.0 < bodies["sensitivity_400ms_per_motion"]["histrep"] < 0.5
+    assert json.loads((tmp_path / "bodies.json").read_text())["bodies"] == bodies
+
+
 def test_evaluate_bad_input_is_one_line_and_exit_1(tmp_path):
     """Run as a batch script, a missing skeleton file is one error line, not a traceback."""
     import subprocess

@@ -26,8 +26,9 @@ performers who are also in training), and ``generalisation_gap_400ms`` divides t
 at 400 ms of the held-out people's walking by that of the held-out styles' walking.
 ``--body NAME`` scores the clips retargeted to another body (:data:`BODY_VARIANTS`:
 proportions, and rigs that place the spine, neck and hips joints elsewhere); ``--bodies`` scores every one and reports each model's
-sensitivity at 400 ms (the largest relative change from the captured body, in mm and per
-unit of body height).
+sensitivity at 400 ms (the largest relative change from the captured body: in mm, per
+unit of body height, and per unit of motion, i.e. over zero velocity's change, which is how
+much farther that body's joints move).
 """
 import argparse
 import dataclasses
@@ -492,8 +493,10 @@ def _plot_numpy(reports, path):
 
 def body_reports(args, cfg, predictor, retimed, captured):
     """Every :data:`BODY_VARIANTS` body's curves and each model's sensitivity at 400 ms:
-    the largest |error / captured body's error - 1|, in mm and per unit of body height."""
-    out, sens, sens_h = {}, {}, {}
+    the largest |error / captured body's error - 1|, in mm, per unit of body height, and per
+    unit of motion (over the same ratio of zero velocity, whose error is how far that body's
+    joints move in 400 ms; with zero velocity among ``--models``)."""
+    out, sens, sens_h, sens_m = {}, {}, {}, {}
     chosen = args.body
     for variant in BODY_VARIANTS:
         args.body = variant
@@ -502,14 +505,18 @@ def body_reports(args, cfg, predictor, retimed, captured):
         out[variant] = {"windows": r["windows"], "height_factor": round(height, 3),
                         "mpjpe_mm": r["mpjpe_mm"],
                         "mpjpe_root_relative_mm": r["mpjpe_root_relative_mm"]}
-        for m, v in r["mpjpe_mm"].items():
-            if v and len(v) >= 10:
-                ratio = v[9] / captured["mpjpe_mm"][m][9]
-                sens[m] = max(sens.get(m, 0.0), abs(ratio - 1.0))
-                sens_h[m] = max(sens_h.get(m, 0.0), abs(ratio / height - 1.0))
+        ratios = {m: v[9] / captured["mpjpe_mm"][m][9] for m, v in r["mpjpe_mm"].items()
+                  if v and len(v) >= 10}
+        for m, ratio in ratios.items():
+            sens[m] = max(sens.get(m, 0.0), abs(ratio - 1.0))
+            sens_h[m] = max(sens_h.get(m, 0.0), abs(ratio / height - 1.0))
+            if "zero_velocity" in ratios:
+                sens_m[m] = max(sens_m.get(m, 0.0), abs(ratio / ratios["zero_velocity"] - 1.0))
     args.body = chosen
-    return {"variants": out, "sensitivity_400ms": {m: round(v, 4) for m, v in sens.items()},
-            "sensitivity_400ms_per_height": {m: round(v, 4) for m, v in sens_h.items()}}
+    rounded = lambda d: {m: round(v, 4) for m, v in d.items()}
+    return {"variants": out, "sensitivity_400ms": rounded(sens),
+            "sensitivity_400ms_per_height": rounded(sens_h),
+            "sensitivity_400ms_per_motion": rounded(sens_m)}
 
 
 def predictor_for(args):
