@@ -9,7 +9,10 @@ running cluster (``ray start --head`` ...), whose CPUs set the parallelism.
 A script hands :func:`run` a list of picklable tasks and the names of two of its functions:
 ``worker_state(setup)`` (built once per worker process, where it boots bpy; cached at module
 level) and ``run_task(state, task)`` (one input -> one result, the function its serial loop
-uses too). Before every task a worker that has booted bpy resets it to an empty file. Inputs
+uses too). Before every task a worker that has booted bpy resets it to an empty file, unless
+the script sets ``TASK_OPENS_FILE = True``: its every task opens its input as the current file
+first (``exchange.open_input``: a .blend replaces the file, an import starts from an empty
+one), which is that reset already, so a second one would only cost time. Inputs
 and outputs are paths on storage every node sees. A worker that dies mid-task (killed, out
 of memory) is retried on another worker (:data:`MAX_RETRIES`); a deterministic failure is
 part of the task's result, never raised, so it is reported once. Ctrl-C cancels the cluster's tasks,
@@ -75,15 +78,16 @@ _STATE = {}
 
 
 def _worker_task(script: str, setup, task):
-    """One task in a worker: the script's state built once per process, an empty file,
-    then ``run_task``. Returns ``(result, host, seconds)``."""
+    """One task in a worker: the script's state built once per process, an empty file (or
+    the task's own input as the file, ``TASK_OPENS_FILE``), then ``run_task``. Returns
+    ``(result, host, seconds)``."""
     import importlib
     module = importlib.import_module(script)
     key = (script, repr(setup))
     if key not in _STATE:
         _STATE.clear()
         _STATE[key] = module.worker_state(setup)
-    if "bpy" in sys.modules:                     # evaluate.py's .bvh clips need no Blender
+    if "bpy" in sys.modules and not getattr(module, "TASK_OPENS_FILE", False):  # .bvh: no bpy
         sys.modules["bpy"].ops.wm.read_homefile(use_empty=True)
     start = time.perf_counter()
     result = module.run_task(_STATE[key], task)

@@ -71,6 +71,8 @@ import _cluster  # noqa: E402  (imports no Ray until --ray is used)
 PROG = "batch_retime.py"
 INPUT_EXTENSIONS = (".blend", ".bvh", ".fbx", ".glb", ".gltf")
 OUTPUT_FORMATS = ("blend", "fbx", "glb", "bvh")
+#: Every task opens its input as the current file first (:mod:`_cluster` skips its reset).
+TASK_OPENS_FILE = True
 
 
 InputError = _package.InputError

@@ -38,6 +38,8 @@ import _cluster  # noqa: E402  (imports no Ray until --ray is used)
 
 PROG = "render_grid.py"
 ROWS = ("original", "retimed", "ground_truth", "histrep", "deftnet")
+#: Every task opens its input as the current file first (:mod:`_cluster` skips its reset).
+TASK_OPENS_FILE = True
 
 
 def parse_args(argv):

@@ -100,8 +100,8 @@ def main(argv=None):
         inputs = make_inputs(tmp, args.inputs)
         one_wall, _, _ = run_batch(inputs[:1], os.path.join(tmp, "one"))
         serial_wall, serial_rate, serial = run_batch(inputs, os.path.join(tmp, "serial"))
-        ray_wall, ray_rate, _ = run_batch(inputs, os.path.join(tmp, "ray"), "--ray",
-                                          "--workers", str(args.workers))
+        ray_wall, ray_rate, on_ray = run_batch(inputs, os.path.join(tmp, "ray"), "--ray",
+                                               "--workers", str(args.workers))
         bytes_in = sum(os.path.getsize(p) for p in inputs) / len(inputs)
         bytes_out = sum(os.path.getsize(e["output"]) for e in serial) / len(serial)
     cluster_start, batch_ms, trip_ms = scheduling_overhead(args.workers, args.noop)
@@ -116,6 +116,9 @@ def main(argv=None):
     print(f"  ray, {args.workers} workers: {ray_wall:6.1f} s  {args.inputs / ray_wall:5.2f} "
           f"files/s;  steady {ray_rate:5.2f} files/s  (speed-up {serial_wall / ray_wall:.2f}x "
           f"start to exit, {ray_rate / serial_rate:.2f}x steady)")
+    task = sorted(e["seconds"] for e in on_ray)[len(on_ray) // 2]
+    print(f"  a Ray task's own time (median): {task:.3f} s, against {per_file:.3f} s per file "
+          f"serial: {args.workers} workers at most {args.workers * per_file / task:.2f}x")
     print(f"ray scheduling: local cluster of {args.workers} started in {cluster_start:.1f} s; "
           f"{batch_ms:.2f} ms per no-op task submitted at once, {trip_ms:.2f} ms round trip "
           "one at a time")
