@@ -149,13 +149,16 @@ class AttModel(nn.Module):
     ``future_pad``: what the T future frames of the residual base hold: ``"last"`` (the
     paper: the last observed pose repeated), ``"velocity"`` (constant-velocity
     extrapolation of the last two poses), so the network learns a correction of the trivial
-    forecast and its first frames continue the observed motion, or ``"hips_velocity"``
+    forecast and its first frames continue the observed motion, ``"hips_velocity"``
     (the whole pose carried along at the hips' velocity, each joint's own velocity relative
-    to the hips damped by half per frame: the trajectory continues, the limbs do not fly off).
+    to the hips damped by half per frame from the first: the trajectory continues, the limbs
+    do not fly off), or ``"decaying_velocity"`` (the same, but each joint's own velocity
+    kept whole for the first frame and halved at every frame after it: frame 1 is the
+    constant-velocity forecast, the limbs then come to rest within about two frames' travel).
     Canonical-joint layout: the hips are the first joint of each window.
     """
 
-    FUTURE_PADS = ("last", "velocity", "hips_velocity")
+    FUTURE_PADS = ("last", "velocity", "hips_velocity", "decaying_velocity")
     LIMB_DAMPING = 0.5
 
     def __init__(self, in_features, d_model=256, num_stage=12, kernel_size=10, dct_n=20,
@@ -184,8 +187,8 @@ class AttModel(nn.Module):
         steps = [0.0] * kernel_size + [float(i) for i in range(1, output_n + 1)]
         self.register_buffer("pad_steps", torch.tensor(steps).reshape(-1, 1),
                              persistent=False)                      # (L, 1)
-        d = self.LIMB_DAMPING
-        damped = [0.0] * kernel_size + [sum(d ** j for j in range(1, i + 1))
+        d, first = self.LIMB_DAMPING, 0 if future_pad == "decaying_velocity" else 1
+        damped = [0.0] * kernel_size + [sum(d ** j for j in range(first, first + i))
                                         for i in range(1, output_n + 1)]
         self.register_buffer("pad_damped", torch.tensor(damped).reshape(-1, 1),
                              persistent=False)                      # (L, 1)

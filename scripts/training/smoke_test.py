@@ -145,11 +145,14 @@ def widened_start(data, out):
 def velocity_pad_base():
     """With a zero correction a velocity-padded model forecasts its base exactly (20 DCT
     coefficients of 20 frames: nothing is truncated): constant velocity, or the pose carried
-    at the hips' velocity with each joint's own velocity damped (``hips_velocity``)."""
+    at the hips' velocity with each joint's own velocity damped from the first frame
+    (``hips_velocity``) or from the second (``decaying_velocity``: frame 1 is constant
+    velocity)."""
     import torch
     from models import AttModel
     worst = 0.0
-    for pad, channels in (("velocity", 57), ("hips_velocity", 57), ("hips_velocity", 114)):
+    for pad, channels in (("velocity", 57), ("hips_velocity", 57), ("hips_velocity", 114),
+                          ("decaying_velocity", 57), ("decaying_velocity", 114)):
         model = AttModel(channels, d_model=32, num_stage=1, future_pad=pad)
         with torch.no_grad():
             model.gcn.gc7.weight.zero_()
@@ -165,7 +168,9 @@ def velocity_pad_base():
         else:
             hips = v.reshape(3, -1, 19, 3)[:, :, :1].expand(3, channels // 57, 19, 3)
             hips = hips.reshape(3, channels)
-            damped = torch.tensor([sum(0.5 ** j for j in range(1, i + 1)) for i in range(1, 11)])
+            first = 0 if pad == "decaying_velocity" else 1
+            damped = torch.tensor([sum(0.5 ** j for j in range(first, first + i))
+                                   for i in range(1, 11)])
             base = x[:, -1:] + k * hips[:, None] + damped.reshape(1, -1, 1) * (v - hips)[:, None]
         worst = max(worst, float((y - base).abs().max()))
     assert worst < 1e-2, worst
