@@ -147,7 +147,8 @@ def hostile(tmp_path_factory):
     obj = _open_rig()
     activate(obj)
     bpy.ops.export_anim.bvh(filepath=str(d / "exported.bvh"), frame_start=1, frame_end=60)
-    text = (d / "exported.bvh").read_text()
+    files["good_bvh"] = d / "exported.bvh"             # 60 frames of the sample walk
+    text = files["good_bvh"].read_text()
     head, motion = text.split("MOTION\n")
     lines = motion.splitlines()
     files["truncated_bvh"] = d / "truncated_motion.bvh"
@@ -483,6 +484,27 @@ def test_evaluate_names_a_nan_clip_and_fails_in_one_line(tmp_path, hostile):
     assert code == 1, out
     assert "Traceback" not in out
     assert "skipped nan.bvh" in out and "NaN or infinite" in out, out
+
+
+def test_evaluate_full_disk_leaves_no_broken_report_or_plot(tmp_path, full_disk, hostile):
+    """``--report`` and ``--plot`` are written beside their final names, checked and renamed:
+    on a full disk the run fails in one line and leaves nothing under the final names."""
+    folder, preexec = full_disk
+    (tmp_path / "data").mkdir()
+    shutil.copy(hostile["files"]["good_bvh"], tmp_path / "data")
+    common = ["evaluate.py", "--data", tmp_path / "data", "--models", "zero_velocity",
+              "--frames", "10", "--all-files"]
+    code, out = run(*common, "--report", tmp_path / "ok.json", tmp=tmp_path)
+    assert code == 0, out
+    assert json.loads((tmp_path / "ok.json").read_text())["windows"] > 0
+    if preexec is None:                         # the tiny tmpfs: fill its two pages
+        (folder / "filler").write_bytes(b"x" * 4097)
+    else:                                       # a small picture still fits 8 KiB
+        preexec = _file_size_limit(256)
+    code, out = run(*common, "--plot", folder / "curves.png", tmp=tmp_path, preexec=preexec)
+    assert code == 1, out
+    assert "cannot write" in one_error_line(out, "evaluate.py: error:")
+    assert [n for n in os.listdir(folder) if n != "filler"] == []   # no broken PNG, no temporary
 
 
 # ---- operators -----------------------------------------------------------------------------

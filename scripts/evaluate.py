@@ -45,7 +45,8 @@ import _cli  # noqa: E402
 import _cluster  # noqa: E402  (imports no Ray until --ray is used)
 import _repo  # noqa: E402
 
-from deftnet_addon.core import body, h36m, h36m_clips, h36m_layout, mocap  # noqa: E402
+from deftnet_addon.core import (body, h36m, h36m_clips, h36m_layout, mocap,  # noqa: E402
+                                output_files)
 from deftnet_addon.core.anchors import read_anchors               # noqa: E402
 from deftnet_addon.core.config import history_shift, load_config, skeleton_of  # noqa: E402
 from deftnet_addon.core.metrics import mpjpe32_per_window, mpjpe_per_window  # noqa: E402
@@ -443,6 +444,20 @@ def table(report, title, key="mpjpe_mm"):
 
 
 def plot(reports, path):
+    """The per-frame curves as a PNG at ``path``: drawn to a temporary beside it, checked,
+    then renamed (a failed write leaves no broken picture under the final name)."""
+    output_files.remove_stale(path)
+    temporary = output_files.temporary_path(path)
+    try:
+        _draw(reports, temporary)
+        output_files.check_png(temporary)
+    except OSError as exc:                      # a full disk, a folder we cannot write
+        output_files.discard(temporary)
+        raise output_files.OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    output_files.commit(temporary, path)
+
+
+def _draw(reports, path):
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -565,8 +580,7 @@ def main(argv=None):
     print(f"({time.time() - t0:.1f} s)")
     out = reports if args.both else next(iter(reports.values()))
     if args.report:
-        with open(args.report, "w", encoding="utf-8") as fh:
-            json.dump(out, fh, indent=1)
+        output_files.write_text(args.report, json.dumps(out, indent=1))
     if args.plot:
         plot(reports, args.plot)
     return out
