@@ -137,9 +137,11 @@ def widened_start(data, out):
     assert diff < 1e-3, diff
     s = train.main(["--model", "deftnet", "--data", data, "--out", os.path.join(out, "widened"),
                     "--train-files", TRAIN, "--val-files", VAL,
-                    "--init", os.path.join(out, "histrep.pt")] + TINY)
-    assert s["onnx_parity_max_abs_mm"] < 1e-3
-    return f"DeFT-Net widened from HistRep matches it to {diff:.1e} mm and trains"
+                    "--init", os.path.join(out, "histrep.pt"), "--horizon-weights", "early"]
+                   + TINY)
+    assert s["onnx_parity_max_abs_mm"] < 1e-3 and s["horizon_weights"] == "early"
+    return (f"DeFT-Net widened from HistRep matches it to {diff:.1e} mm and trains "
+            "(early horizon weights)")
 
 
 def velocity_pad_base():
@@ -175,6 +177,26 @@ def velocity_pad_base():
         worst = max(worst, float((y - base).abs().max()))
     assert worst < 1e-2, worst
     return f"velocity pads: a zero correction is the pad's base to {worst:.1e} mm"
+
+
+def horizon_weighting():
+    """``--horizon-weights early``: 1 on the reconstructed frames, 1/sqrt(frame) of mean 1 on
+    the future ones; the weighted loss is the plain one scaled frame by frame."""
+    import torch
+    uniform, early = (train.horizon_weights(k, 10, 10) for k in ("uniform", "early"))
+    assert torch.equal(uniform, torch.ones(20))
+    assert torch.equal(early[:10], torch.ones(10))
+    assert abs(float(early[10:].mean()) - 1.0) < 1e-6
+    assert bool((early[11:] < early[10:-1]).all())
+    assert abs(float(early[10] / early[19]) - 10 ** 0.5) < 1e-5
+    target = torch.zeros(2, 20, 19, 3)
+    pred = torch.zeros(2, 20, 57)
+    pred[:, 10, 0] = 3.0                                      # 3 mm on one joint of frame 1
+    plain = float(train.loss_fn(pred, target, 19))
+    assert abs(float(train.loss_fn(pred, target, 19, weights=uniform)) - plain) < 1e-9
+    weighted = float(train.loss_fn(pred, target, 19, weights=early))
+    assert abs(weighted - plain * float(early[10])) < 1e-6
+    return f"horizon weights: frame 1 weighs {float(early[10]):.2f}, frame 10 {float(early[19]):.2f}"
 
 
 def mirror_and_body_augmentation(data):
@@ -360,7 +382,8 @@ def main():
     ap.add_argument("--skeleton", default=os.path.join(SHARED, "h36m_skeleton.json"))
     args = ap.parse_args()
     results = [check("untrusted checkpoint", untrusted_checkpoint_refused),
-               check("velocity pad", velocity_pad_base)]
+               check("velocity pad", velocity_pad_base),
+               check("horizon weights", horizon_weighting)]
     if os.path.isfile(args.skeleton):
         results.append(check("--format h36m training/evaluation",
                              lambda: h36m_checks(args.skeleton)))

@@ -58,6 +58,7 @@ from deftnet_addon.core.config import load_config, skeleton_of  # noqa: E402
 REDUCED = {"d_model": 64, "num_stage": 4, "epochs": 30, "stride": 1, "batch": 32}
 PAPER = {"d_model": 256, "num_stage": 12, "epochs": 50, "stride": 1, "batch": 32}
 GAMMA_END = {"histrep": 0.1, "deftnet": 0.2}          # lr_final / lr_0 (method.md B.10, C.6)
+HORIZON_WEIGHTS = ("uniform", "early")                 # loss weights of the future frames
 
 
 def parse(argv=None):
@@ -105,6 +106,10 @@ def parse(argv=None):
     ap.add_argument("--mirror", action=argparse.BooleanOptionalAction, default=True,
                     help="mirror a random half of every batch left/right")
     ap.add_argument("--weight-decay", type=float, default=0.0, help="AdamW weight decay")
+    ap.add_argument("--horizon-weights", choices=HORIZON_WEIGHTS, default="uniform",
+                    help="loss weight of the future frames: uniform (the paper), or early "
+                         "(proportional to 1/sqrt(frame), mean 1: the first frames weigh more); "
+                         "validation stays the plain mean over the future frames")
     ap.add_argument("--lr-end", type=float, default=None,
                     help="final lr / --lr of the schedule (default 0.1 for histrep, 0.2 for "
                          "deftnet; the same value for both gives a like-for-like ablation)")
@@ -123,12 +128,28 @@ def seed_all(seed):
     torch.manual_seed(seed)
 
 
-def loss_fn(pred, target, joints, total=None):
-    """Mean L2 (mm) over batch x (M+T) frames x joints, first 3*joints channels; with
-    ``total`` (the windows of the global batch, of which ``pred`` holds some) the sum over
-    these windows divided by the global count, so that the ranks' shares add up to the mean."""
+def horizon_weights(kind, kernel_size, output_n):
+    """Per-frame loss weights (M+T,): 1 on the M reconstructed frames; on the T future frames
+    1 (``"uniform"``) or proportional to 1/sqrt(frame), scaled to a mean of 1 (``"early"``:
+    frame 1 weighs twice the mean, frame 10 about 0.6 of it)."""
+    if kind not in HORIZON_WEIGHTS:
+        raise ValueError(f"horizon weights must be one of {HORIZON_WEIGHTS}, got {kind!r}")
+    future = torch.ones(output_n)
+    if kind == "early":
+        future = 1.0 / torch.arange(1, output_n + 1, dtype=torch.float32).sqrt()
+        future = future / future.mean()
+    return torch.cat((torch.ones(kernel_size), future))
+
+
+def loss_fn(pred, target, joints, total=None, weights=None):
+    """Mean L2 (mm) over batch x (M+T) frames x joints, first 3*joints channels, each frame
+    scaled by ``weights`` (M+T,) when given; with ``total`` (the windows of the global batch,
+    of which ``pred`` holds some) the sum over these windows divided by the global count, so
+    that the ranks' shares add up to the mean."""
     b, l = pred.shape[:2]
     err = torch.linalg.norm(pred[..., :3 * joints].reshape(b, l, joints, 3) - target, dim=-1)
+    if weights is not None:
+        err = err * weights.to(err.device)[None, :, None]
     return err.mean() if total is None else err.sum() / (total * l * joints)
 
 
@@ -282,6 +303,7 @@ def run_training(args, hp, group):
     rng = np.random.default_rng(args.seed)
     xs, ys = torch.from_numpy(train["inputs"]), torch.from_numpy(train["targets"])
     mirror = datasets.Mirror(d_in) if args.mirror and args.format == "bvh" else None
+    weights = horizon_weights(args.horizon_weights, cfg["kernel_size"], cfg["output_frames"])
     stop = False
     epoch = args.start_epoch - 1
     for epoch in range(args.start_epoch, hp["epochs"] + 1):
@@ -304,9 +326,9 @@ def run_training(args, hp, group):
             xb, yb = (xs[idx], ys[idx]) if mirror is None else mirror(xs[idx], ys[idx], flip)
             pred = net(xb.to(dev))
             if group.launched:                        # DDP averages: the shares add to the mean
-                loss = loss_fn(pred, yb.to(dev), joints, len(batch)) * group.world
+                loss = loss_fn(pred, yb.to(dev), joints, len(batch), weights) * group.world
             else:
-                loss = loss_fn(pred, yb, joints)
+                loss = loss_fn(pred, yb, joints, weights=weights)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10000.0)
@@ -354,6 +376,7 @@ def run_training(args, hp, group):
                    "init": args.init, "start_epoch": args.start_epoch,
                    "augment_copies": args.augment if args.format == "bvh" else 0,
                    "mirror": bool(mirror), "weight_decay": args.weight_decay,
+                   "horizon_weights": args.horizon_weights,
                    "lr_end": args.lr_end or GAMMA_END[args.model], "split_file": args.split,
                    "data_format": args.format, "torch": torch.__version__,
                    "processes": group.world, "device": dev.type}
