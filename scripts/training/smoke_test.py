@@ -199,6 +199,61 @@ def horizon_weighting():
     return f"horizon weights: frame 1 weighs {float(early[10]):.2f}, frame 10 {float(early[19]):.2f}"
 
 
+def rollout_training(data, out):
+    """``--rollout-frames 25`` trains both models on the 25-frame forecast, and its later
+    passes are the add-on's: the error of every frame and joint of the training rollout (its
+    poses on the windows' bones, as the add-on shows them) equals that of
+    :meth:`Predictor.rollout_yup` on the exported ONNX on the same windows."""
+    import torch
+    import datasets
+    from models import AttModel, load_checkpoint
+    from rollout import Rollout
+    from deftnet_addon.core import mocap
+    from deftnet_addon.core.body import body_norm, with_bone_lengths
+    from deftnet_addon.core.config import load_config
+    from deftnet_addon.core.features import model_frame_from_yup
+    from deftnet_addon.core.predict import Predictor
+    folder = os.path.join(out, "rollout")
+    cfg = load_config()
+    n, t, m = cfg["input_frames"], cfg["output_frames"], cfg["kernel_size"]
+    bones = np.asarray(cfg["body"]["canonical_bone_mm"])
+    clip = mocap.load_bvh_clip(os.path.join(data, VAL), 25.0)
+    worst, said = 0.0, []
+    for model in ("histrep", "deftnet"):
+        s = train.main(["--model", model, "--data", data, "--out", folder, "--train-files",
+                        TRAIN, "--val-files", VAL, "--rollout-frames", "25"] + TINY)
+        assert s["rollout_frames"] == 25 and s["onnx_parity_max_abs_mm"] < 1e-3, s
+        state = load_checkpoint(os.path.join(folder, f"{model}.pt"))
+        net = AttModel(state["d_in"], d_model=state["hp"]["d_model"],
+                       num_stage=state["hp"]["num_stage"], future_pad=state["hp"]["future_pad"])
+        net.load_state_dict(state["state_dict"])
+        net.eval()
+        x, y, ends, shift = datasets.clip_windows(clip, n, t, m, cfg["models"][model], stride=25,
+                                                  extra_future=15, canonical_bones=bones)
+        shifts = None if shift is None else np.full(len(ends), shift)
+        with torch.no_grad():
+            first = net(torch.from_numpy(x))[:, m:, :57]
+            later, truth, whole = Rollout(25, n, t, m, 19, bones).later_passes(
+                net, x, first, y, shifts)
+        assert bool(whole.all())
+        shown = [with_bone_lengths(p.numpy().reshape(len(p), -1, 19, 3), bones)   # as the
+                 for p in (first, later)]                                         # add-on does
+        e_train = np.concatenate((np.linalg.norm(shown[0] - y[:, m:m + t], axis=-1),
+                                  np.linalg.norm(shown[1] - truth.numpy(), axis=-1)), 1)
+        need = n + (shift or 0)
+        hist = clip.positions[ends[:, None] - need + 1 + np.arange(need)[None, :]]
+        hips = hist[:, -1:, :1]
+        hist = body_norm(hist, bones).to_canonical(hist - hips) + hips   # the windows' body
+        fut = Predictor(folder, models=[model]).rollout_yup(model, hist, 25, shifts, bones)
+        e_add_on = np.linalg.norm(model_frame_from_yup(hist[:, -1]).yup_to_model(fut)
+                                  - y[:, m:], axis=-1)
+        worst = max(worst, float(np.abs(e_train - e_add_on).max()))
+        said.append(f"{model} {len(ends)} windows")
+    assert worst < 1e-2, worst
+    return (f"rollout training: {', '.join(said)}: training and add-on rollouts agree to "
+            f"{worst:.1e} mm on every frame 1-25")
+
+
 def mirror_and_body_augmentation(data):
     """Mirroring a batch equals the windows of the mirrored clip; the augmented copies are
     other tempos and rigs of the same clip."""
@@ -407,6 +462,8 @@ def main():
                                  lambda: predictor_runs(args.data, out)))
             results.append(check("DeFT-Net widened from a HistRep checkpoint",
                                  lambda: widened_start(args.data, out)))
+            results.append(check("rollout training",
+                                 lambda: rollout_training(args.data, out)))
         results.append(check("torchrun DDP parity", lambda: ddp_parity(args.data)))
         results.append(check("torchrun global batch refusal",
                              lambda: ddp_batch_refused(args.data)))

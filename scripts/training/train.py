@@ -20,6 +20,9 @@ window). ``--init CKPT --start-epoch E`` continues a stopped run from its checkp
 ``--model deftnet --init HISTREP.pt`` starts DeFT-Net from a trained HistRep, widened to the
 dual window so that it begins exactly as HistRep (``models.dual_window_state``; the shipped
 DeFT-Net is trained this way). ``--variant both`` trains on original and re-timed motion.
+``--rollout-frames 25`` trains on the forecast the add-on shows: the 10-frame graph rolled
+out on its own poses as the add-on rolls it out (:mod:`rollout`), the loss and validation
+over all 25 frames.
 Writes DIR/<model>.pt, DIR/<model>.onnx, DIR/<model>_log.jsonl and DIR/models.json.
 
 Under ``torchrun --nproc_per_node N`` it trains with DistributedDataParallel (NCCL on GPUs,
@@ -46,6 +49,7 @@ sys.path.insert(0, HERE)
 
 import datasets                                       # noqa: E402
 import parallel                                       # noqa: E402
+import rollout                                        # noqa: E402
 from datasets import ROOT                             # noqa: E402
 from export_onnx import export, parity                # noqa: E402
 from models import (AttModel, count_parameters, dual_window_state, load_checkpoint,  # noqa: E402
@@ -53,7 +57,7 @@ from models import (AttModel, count_parameters, dual_window_state, load_checkpoi
 
 from deftnet_addon.core import h36m, h36m_layout      # noqa: E402
 from deftnet_addon.core.anchors import read_anchors  # noqa: E402
-from deftnet_addon.core.config import load_config, skeleton_of  # noqa: E402
+from deftnet_addon.core.config import CANONICAL_SKELETON, load_config, skeleton_of  # noqa: E402
 
 REDUCED = {"d_model": 64, "num_stage": 4, "epochs": 30, "stride": 1, "batch": 32}
 PAPER = {"d_model": 256, "num_stage": 12, "epochs": 50, "stride": 1, "batch": 32}
@@ -110,6 +114,9 @@ def parse(argv=None):
                     help="loss weight of the future frames: uniform (the paper), or early "
                          "(proportional to 1/sqrt(frame), mean 1: the first frames weigh more); "
                          "validation stays the plain mean over the future frames")
+    ap.add_argument("--rollout-frames", type=int, default=None,
+                    help="future frames the loss and validation cover: the add-on's rolled-out "
+                         "forecast (default: one pass, output_frames; 25: the ghosts' second)")
     ap.add_argument("--lr-end", type=float, default=None,
                     help="final lr / --lr of the schedule (default 0.1 for histrep, 0.2 for "
                          "deftnet; the same value for both gives a like-for-like ablation)")
@@ -141,34 +148,54 @@ def horizon_weights(kind, kernel_size, output_n):
     return torch.cat((torch.ones(kernel_size), future))
 
 
-def loss_fn(pred, target, joints, total=None, weights=None):
+def loss_fn(pred, target, joints, total=None, weights=None, mask=None):
     """Mean L2 (mm) over batch x (M+T) frames x joints, first 3*joints channels, each frame
-    scaled by ``weights`` (M+T,) when given; with ``total`` (the windows of the global batch,
-    of which ``pred`` holds some) the sum over these windows divided by the global count, so
-    that the ranks' shares add up to the mean."""
+    scaled by ``weights`` (M+T,) when given and each window's frame by ``mask`` (B, M+T)
+    (0 leaves it out of the sum, not of the count); with ``total`` (the windows of the
+    global batch, of which ``pred`` holds some) the sum over these windows divided by the
+    global count, so that the ranks' shares add up to the mean."""
     b, l = pred.shape[:2]
     err = torch.linalg.norm(pred[..., :3 * joints].reshape(b, l, joints, 3) - target, dim=-1)
     if weights is not None:
         err = err * weights.to(err.device)[None, :, None]
+    if mask is not None:
+        err = err * mask.to(err.device)[:, :, None]
     return err.mean() if total is None else err.sum() / (total * l * joints)
 
 
-def evaluate(model, data, cfg, joints, batch=256, device=torch.device("cpu")):
-    """Validation MPJPE (mm) over the T future frames and all joints; for H3.6M models the
-    paper's 32-joint metric (the 22 joint errors weighted by :func:`h36m_layout.weights32`)."""
+def evaluate(model, data, cfg, joints, batch=256, device=torch.device("cpu"), roll=None):
+    """Validation MPJPE (mm) over the T future frames and all joints, or with ``roll`` (a
+    :class:`rollout.Rollout`) over its frames of the rolled-out forecast (the windows whose
+    history is whole); for H3.6M models the paper's 32-joint metric (the 22 joint errors
+    weighted by :func:`h36m_layout.weights32`)."""
     weights = h36m_layout.weights32() if skeleton_of(cfg) == h36m_layout.SKELETON else None
     model.eval()
-    m = cfg["kernel_size"]
+    m, t = cfg["kernel_size"], cfg["output_frames"]
     errs = []
     with torch.no_grad():
         for i in range(0, len(data["inputs"]), batch):
             x = torch.from_numpy(data["inputs"][i:i + batch]).to(device)
-            y = torch.from_numpy(data["targets"][i:i + batch][:, m:]).to(device)
-            p = model(x)[:, m:, :3 * joints].reshape(y.shape)
-            e = torch.linalg.norm(p - y, dim=-1).cpu().numpy()
+            y = torch.from_numpy(data["targets"][i:i + batch][:, m:m + t]).to(device)
+            p = model(x)[:, m:, :3 * joints]
+            e = torch.linalg.norm(p.reshape(y.shape) - y, dim=-1)
+            keep = slice(None)
+            if roll is not None:
+                later, truth, whole = roll.later_passes(
+                    model, x.cpu().numpy(), p, data["targets"][i:i + batch],
+                    batch_shifts(data, slice(i, i + batch)), device)
+                e = torch.cat((e, torch.linalg.norm(later.reshape(truth.shape) - truth,
+                                                    dim=-1)), dim=1)
+                keep = whole.cpu().numpy()
+            e = e.cpu().numpy()[keep]
             errs.append(e.mean(axis=(1, 2)) if weights is None else (e @ weights).mean(axis=1))
     model.train()
     return float(np.concatenate(errs).mean())
+
+
+def batch_shifts(data, rows):
+    """The DeFT shifts (B,) of ``data``'s windows ``rows``; None for HistRep's windows."""
+    shifts = data["shift"][rows]
+    return None if len(shifts) and shifts[0] < 0 else shifts
 
 
 def main(argv=None):
@@ -220,6 +247,10 @@ def run_training(args, hp, group):
             and skeleton_of(load_config(args.out)) != skeleton_of(cfg)):
         raise SystemExit(f"{args.out} holds models of another skeleton than "
                          f"{skeleton_of(cfg)}: use another --out")
+    frames = args.rollout_frames or cfg["output_frames"]
+    if frames < cfg["output_frames"]:
+        raise SystemExit(f"error: --rollout-frames {frames} is shorter than one pass "
+                         f"({cfg['output_frames']} frames)")
     mcfg = dict(cfg["models"][args.model])
     canonical = args.format == "bvh" and args.body == "canonical"
     bones = cfg["body"]["canonical_bone_mm"] if canonical else None
@@ -240,9 +271,14 @@ def run_training(args, hp, group):
     if args.format == "bvh" and args.augment > 0:
         train_clips = train_clips + datasets.augmented_clips(
             train_clips, args.augment, np.random.default_rng(args.seed + 1))
-    train = datasets.build_windows(train_clips, cfg, mcfg, stride=1, canonical_bones=bones)
+    extra = frames - cfg["output_frames"]
+    train = datasets.build_windows(train_clips, cfg, mcfg, stride=1, extra_future=extra,
+                                   canonical_bones=bones)
     val = datasets.build_windows(val_clips, cfg, mcfg, stride=args.val_stride,
-                                 canonical_bones=bones)
+                                 extra_future=extra, canonical_bones=bones)
+    roll = (rollout.Rollout(frames, cfg["input_frames"], cfg["output_frames"],
+                            cfg["kernel_size"], joints, bones,
+                            reframe=skeleton_of(cfg) == CANONICAL_SKELETON) if extra else None)
     say(f"{args.model}: {len(train_clips)} train clips, {len(train['inputs'])} windows; "
         f"{len(val_clips)} validation clips, {len(val['inputs'])} windows "
         f"({time.time() - t0:.1f} s)", flush=True)
@@ -285,8 +321,8 @@ def run_training(args, hp, group):
     ckpt = os.path.join(args.out, f"{args.model}.pt")
 
     def validate():                                   # rank 0's figure decides on every rank
-        return group.from_lead(evaluate(model, val, cfg, joints, device=dev) if group.lead
-                               else 0.0)
+        return group.from_lead(evaluate(model, val, cfg, joints, device=dev, roll=roll)
+                               if group.lead else 0.0)
 
     def save():
         if group.lead:
@@ -303,7 +339,8 @@ def run_training(args, hp, group):
     rng = np.random.default_rng(args.seed)
     xs, ys = torch.from_numpy(train["inputs"]), torch.from_numpy(train["targets"])
     mirror = datasets.Mirror(d_in) if args.mirror and args.format == "bvh" else None
-    weights = horizon_weights(args.horizon_weights, cfg["kernel_size"], cfg["output_frames"])
+    weights = horizon_weights(args.horizon_weights, cfg["kernel_size"], frames)
+    m, t = cfg["kernel_size"], cfg["output_frames"]
     stop = False
     epoch = args.start_epoch - 1
     for epoch in range(args.start_epoch, hp["epochs"] + 1):
@@ -324,11 +361,19 @@ def run_training(args, hp, group):
                 flip = flip[rows] if mirror else None
                 shard_layers(model, rows.start, len(batch))
             xb, yb = (xs[idx], ys[idx]) if mirror is None else mirror(xs[idx], ys[idx], flip)
-            pred = net(xb.to(dev))
+            pred, yb, mask = net(xb.to(dev)), yb.to(dev), None
+            if roll is not None:                      # the later passes on its own poses
+                later, truth, whole = roll.later_passes(   # (model: one DDP forward a step)
+                    model, xb.numpy(), pred[:, m:, :3 * joints], yb.cpu().numpy(),
+                    batch_shifts(train, idx.numpy()), dev)
+                pred = torch.cat((pred[:, :, :3 * joints], later), dim=1)
+                yb = torch.cat((yb[:, :m + t], truth), dim=1)
+                mask = torch.ones(pred.shape[:2], device=dev)
+                mask[~whole, m + t:] = 0.0
             if group.launched:                        # DDP averages: the shares add to the mean
-                loss = loss_fn(pred, yb.to(dev), joints, len(batch), weights) * group.world
+                loss = loss_fn(pred, yb, joints, len(batch), weights, mask) * group.world
             else:
-                loss = loss_fn(pred, yb, joints, weights=weights)
+                loss = loss_fn(pred, yb, joints, weights=weights, mask=mask)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10000.0)
@@ -376,7 +421,7 @@ def run_training(args, hp, group):
                    "init": args.init, "start_epoch": args.start_epoch,
                    "augment_copies": args.augment if args.format == "bvh" else 0,
                    "mirror": bool(mirror), "weight_decay": args.weight_decay,
-                   "horizon_weights": args.horizon_weights,
+                   "horizon_weights": args.horizon_weights, "rollout_frames": frames,
                    "lr_end": args.lr_end or GAMMA_END[args.model], "split_file": args.split,
                    "data_format": args.format, "torch": torch.__version__,
                    "processes": group.world, "device": dev.type}
