@@ -181,7 +181,8 @@ def velocity_pad_base():
 
 def horizon_weighting():
     """``--horizon-weights early``: 1 on the reconstructed frames, 1/sqrt(frame) of mean 1 on
-    the future ones; the weighted loss is the plain one scaled frame by frame."""
+    the future ones; the weighted loss is the plain one scaled frame by frame. ``taper``: 1
+    on a rollout's first pass, (10/frame)^2 beyond it. A masked frame leaves the sum only."""
     import torch
     uniform, early = (train.horizon_weights(k, 10, 10) for k in ("uniform", "early"))
     assert torch.equal(uniform, torch.ones(20))
@@ -196,11 +197,19 @@ def horizon_weighting():
     assert abs(float(train.loss_fn(pred, target, 19, weights=uniform)) - plain) < 1e-9
     weighted = float(train.loss_fn(pred, target, 19, weights=early))
     assert abs(weighted - plain * float(early[10])) < 1e-6
-    return f"horizon weights: frame 1 weighs {float(early[10]):.2f}, frame 10 {float(early[19]):.2f}"
+    mask = torch.ones(2, 20)
+    mask[0, 10] = 0.0                                         # window 0's frame 1 left out
+    assert abs(float(train.loss_fn(pred, target, 19, mask=mask)) - plain / 2) < 1e-9
+    taper = train.horizon_weights("taper", 10, 25, 10)           # a 25-frame rollout
+    assert len(taper) == 35 and torch.equal(taper[:20], torch.ones(20))
+    assert abs(float(taper[20]) - (10 / 11) ** 2) < 1e-6 and abs(float(taper[-1]) - 0.16) < 1e-6
+    return (f"horizon weights: early frame 1 weighs {float(early[10]):.2f}, frame 10 "
+            f"{float(early[19]):.2f}; taper frame 25 {float(taper[-1]):.2f}")
 
 
 def rollout_training(data, out):
-    """``--rollout-frames 25`` trains both models on the 25-frame forecast, and its later
+    """``--rollout-frames 25`` trains both models on the 25-frame forecast (DeFT-Net with the
+    taper weights), and its later
     passes are the add-on's: the error of every frame and joint of the training rollout (its
     poses on the windows' bones, as the add-on shows them) equals that of
     :meth:`Predictor.rollout_yup` on the exported ONNX on the same windows."""
@@ -220,9 +229,12 @@ def rollout_training(data, out):
     clip = mocap.load_bvh_clip(os.path.join(data, VAL), 25.0)
     worst, said = 0.0, []
     for model in ("histrep", "deftnet"):
+        weights = "taper" if model == "deftnet" else "uniform"
         s = train.main(["--model", model, "--data", data, "--out", folder, "--train-files",
-                        TRAIN, "--val-files", VAL, "--rollout-frames", "25"] + TINY)
-        assert s["rollout_frames"] == 25 and s["onnx_parity_max_abs_mm"] < 1e-3, s
+                        TRAIN, "--val-files", VAL, "--rollout-frames", "25",
+                        "--horizon-weights", weights] + TINY)
+        assert s["rollout_frames"] == 25 and s["horizon_weights"] == weights, s
+        assert s["onnx_parity_max_abs_mm"] < 1e-3, s
         state = load_checkpoint(os.path.join(folder, f"{model}.pt"))
         net = AttModel(state["d_in"], d_model=state["hp"]["d_model"],
                        num_stage=state["hp"]["num_stage"], future_pad=state["hp"]["future_pad"])

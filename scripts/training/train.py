@@ -62,7 +62,7 @@ from deftnet_addon.core.config import CANONICAL_SKELETON, load_config, skeleton_
 REDUCED = {"d_model": 64, "num_stage": 4, "epochs": 30, "stride": 1, "batch": 32}
 PAPER = {"d_model": 256, "num_stage": 12, "epochs": 50, "stride": 1, "batch": 32}
 GAMMA_END = {"histrep": 0.1, "deftnet": 0.2}          # lr_final / lr_0 (method.md B.10, C.6)
-HORIZON_WEIGHTS = ("uniform", "early")                 # loss weights of the future frames
+HORIZON_WEIGHTS = ("uniform", "early", "taper")        # loss weights of the future frames
 
 
 def parse(argv=None):
@@ -111,9 +111,10 @@ def parse(argv=None):
                     help="mirror a random half of every batch left/right")
     ap.add_argument("--weight-decay", type=float, default=0.0, help="AdamW weight decay")
     ap.add_argument("--horizon-weights", choices=HORIZON_WEIGHTS, default="uniform",
-                    help="loss weight of the future frames: uniform (the paper), or early "
-                         "(proportional to 1/sqrt(frame), mean 1: the first frames weigh more); "
-                         "validation stays the plain mean over the future frames")
+                    help="loss weight of the future frames: uniform (the paper), early "
+                         "(proportional to 1/sqrt(frame), mean 1: the first frames weigh more), "
+                         "or taper (with --rollout-frames: 1 on the first pass, (10/frame)^2 "
+                         "beyond it); validation stays the plain mean over the future frames")
     ap.add_argument("--rollout-frames", type=int, default=None,
                     help="future frames the loss and validation cover: the add-on's rolled-out "
                          "forecast (default: one pass, output_frames; 25: the ghosts' second)")
@@ -135,16 +136,22 @@ def seed_all(seed):
     torch.manual_seed(seed)
 
 
-def horizon_weights(kind, kernel_size, output_n):
+def horizon_weights(kind, kernel_size, output_n, pass_frames=None):
     """Per-frame loss weights (M+T,): 1 on the M reconstructed frames; on the T future frames
-    1 (``"uniform"``) or proportional to 1/sqrt(frame), scaled to a mean of 1 (``"early"``:
-    frame 1 weighs twice the mean, frame 10 about 0.6 of it)."""
+    1 (``"uniform"``), proportional to 1/sqrt(frame), scaled to a mean of 1 (``"early"``:
+    frame 1 weighs twice the mean, frame 10 about 0.6 of it), or 1 up to ``pass_frames`` (one
+    graph pass) and (pass_frames / frame)^2 beyond it (``"taper"``: a rolled-out forecast's
+    later frames, whose errors grow with the horizon, do not outweigh the first pass; frame
+    25 of 10-frame passes weighs 0.16)."""
     if kind not in HORIZON_WEIGHTS:
         raise ValueError(f"horizon weights must be one of {HORIZON_WEIGHTS}, got {kind!r}")
+    k = torch.arange(1, output_n + 1, dtype=torch.float32)
     future = torch.ones(output_n)
     if kind == "early":
-        future = 1.0 / torch.arange(1, output_n + 1, dtype=torch.float32).sqrt()
+        future = 1.0 / k.sqrt()
         future = future / future.mean()
+    elif kind == "taper":
+        future = torch.clamp(float(pass_frames or output_n) / k, max=1.0) ** 2
     return torch.cat((torch.ones(kernel_size), future))
 
 
@@ -339,7 +346,8 @@ def run_training(args, hp, group):
     rng = np.random.default_rng(args.seed)
     xs, ys = torch.from_numpy(train["inputs"]), torch.from_numpy(train["targets"])
     mirror = datasets.Mirror(d_in) if args.mirror and args.format == "bvh" else None
-    weights = horizon_weights(args.horizon_weights, cfg["kernel_size"], frames)
+    weights = horizon_weights(args.horizon_weights, cfg["kernel_size"], frames,
+                              cfg["output_frames"])
     m, t = cfg["kernel_size"], cfg["output_frames"]
     stop = False
     epoch = args.start_epoch - 1
