@@ -34,6 +34,7 @@ class Rollout:
 
     @property
     def passes(self):
+        """Graph passes the forecast takes (the first one included)."""
         return -(-self.frames // self.n_output)
 
     def history(self, inputs, shifts):
