@@ -209,10 +209,9 @@ def horizon_weighting():
 
 def rollout_training(data, out):
     """``--rollout-frames 25`` trains both models on the 25-frame forecast (DeFT-Net with the
-    taper weights), and its later
-    passes are the add-on's: the error of every frame and joint of the training rollout (its
-    poses on the windows' bones, as the add-on shows them) equals that of
-    :meth:`Predictor.rollout_yup` on the exported ONNX on the same windows."""
+    taper weights), and its later passes are the add-on's: the error of every frame and joint
+    of the training rollout (its poses on the windows' bones, as the add-on shows them)
+    equals that of :meth:`Predictor.rollout_yup` on the exported ONNX on the same windows."""
     import torch
     import datasets
     from models import AttModel, load_checkpoint

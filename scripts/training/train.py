@@ -233,7 +233,6 @@ def run_training(args, hp, group):
     say = print if group.lead else (lambda *a, **k: None)
     torch.set_num_threads(args.threads)
     seed_all(args.seed)
-    os.makedirs(args.out, exist_ok=True)
     cfg = load_config()
     if args.format == "h36m":
         actions = h36m.ACTIONS if args.actions == "all" else args.actions.split(",")
@@ -254,10 +253,14 @@ def run_training(args, hp, group):
             and skeleton_of(load_config(args.out)) != skeleton_of(cfg)):
         raise SystemExit(f"{args.out} holds models of another skeleton than "
                          f"{skeleton_of(cfg)}: use another --out")
-    frames = args.rollout_frames or cfg["output_frames"]
+    frames = cfg["output_frames"] if args.rollout_frames is None else args.rollout_frames
     if frames < cfg["output_frames"]:
         raise SystemExit(f"error: --rollout-frames {frames} is shorter than one pass "
                          f"({cfg['output_frames']} frames)")
+    if args.horizon_weights == "taper" and frames == cfg["output_frames"]:
+        raise SystemExit("error: --horizon-weights taper weighs the frames after the first "
+                         "pass: give --rollout-frames (e.g. 25)")
+    os.makedirs(args.out, exist_ok=True)
     mcfg = dict(cfg["models"][args.model])
     canonical = args.format == "bvh" and args.body == "canonical"
     bones = cfg["body"]["canonical_bone_mm"] if canonical else None
