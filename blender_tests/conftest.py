@@ -10,7 +10,6 @@ import importlib.util
 import os
 import subprocess
 import sys
-import tempfile
 
 import pytest
 
@@ -21,8 +20,9 @@ if not IN_BLENDER:
                       if name.startswith("test_") and name.endswith(".py")
                       and not name.endswith("_core.py")]
 else:
-    USER_DIR = tempfile.mkdtemp(prefix="deftnet_user_")
-    os.environ["BLENDER_USER_RESOURCES"] = USER_DIR       # before bpy: never touch ~/.config
+    sys.path.insert(0, os.path.join(os.path.dirname(HERE), "scripts"))
+    import _bpy_env
+    USER_DIR = _bpy_env.temporary_user_folder()           # before bpy: never touch ~/.config
     import bpy
     import addon_utils  # importable once bpy has set up its paths
 
@@ -68,9 +68,12 @@ def pytest_sessionfinish(session, exitstatus):
 def pytest_unconfigure(config):
     """Leave without Blender's interpreter teardown: the bpy 4.2 wheel segfaults at exit once
     any Python operator has been registered (even a trivial one, with no add-on involved), which
-    would turn a green run into exit 139. The report is already printed; keep pytest's status."""
+    would turn a green run into exit 139. The report is already printed; keep pytest's status.
+    The temporary user folder (with the installed extension) and Blender's session folder
+    are removed first."""
     if not IN_BLENDER:
         return
     sys.stdout.flush()
     sys.stderr.flush()
+    _bpy_env.discard_temporary()
     os._exit(_exit_status["code"])

@@ -130,16 +130,22 @@ def test_unwritable_output_is_cancelled(walker, tmp_path):
     assert snapshot() == before
 
 
-def _script(*args):
-    env = dict(os.environ)
+def _script(tmp_path, *args):
+    """Run scripts/render_grid.py as a user does (no user folder given): it must leave its
+    temporary folders (Blender user folder, Blender's session folder) behind in no case."""
+    temp = tmp_path / "temp"
+    temp.mkdir(exist_ok=True)
+    env = dict(os.environ, TMPDIR=str(temp))
     env.pop("BLENDER_USER_RESOURCES", None)
-    return subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "render_grid.py"), *args],
+    proc = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "render_grid.py"), *args],
                           capture_output=True, text=True, env=env, timeout=300)
+    assert not os.listdir(temp), (os.listdir(temp), proc.stderr)
+    return proc
 
 
 def test_script_renders_blend_and_bvh_and_fails_cleanly(tmp_path, dance_bvh):
     out = tmp_path / "grid.png"
-    proc = _script(WALK, "--output", str(out), "--rows", "original,retimed",
+    proc = _script(tmp_path, WALK, "--output", str(out), "--rows", "original,retimed",
                    "--frames", "40,50,60", "--layout", str(tmp_path / "grid.json"))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     layout = json.loads((tmp_path / "grid.json").read_text())
@@ -151,21 +157,21 @@ def test_script_renders_blend_and_bvh_and_fails_cleanly(tmp_path, dance_bvh):
     finally:
         bpy.data.images.remove(img)
     assert all(0 <= c["box"][0] < c["box"][2] <= layout["size"][0] for c in layout["cells"])
-    proc = _script(WALK, "--output", str(tmp_path / "missing" / "g.png"))
+    proc = _script(tmp_path, WALK, "--output", str(tmp_path / "missing" / "g.png"))
     assert proc.returncode == 2 and "the folder of --output does not exist" in proc.stderr
-    proc = _script(str(tmp_path / "nothing.bvh"), "--output", str(out))
+    proc = _script(tmp_path, str(tmp_path / "nothing.bvh"), "--output", str(out))
     assert proc.returncode == 1 and "not found" in proc.stderr
-    proc = _script(WALK, "--output", str(out), "--rows", "nonsense")
+    proc = _script(tmp_path, WALK, "--output", str(out), "--rows", "nonsense")
     assert proc.returncode == 2 and "unknown row" in proc.stderr
     presets = os.path.join(ROOT, "deftnet_addon", "presets")
-    proc = _script(DANCE, "--output", str(out), "--mapping", os.path.join(presets, "smpl.json"))
+    proc = _script(tmp_path, DANCE, "--output", str(out), "--mapping", os.path.join(presets, "smpl.json"))
     assert proc.returncode == 1 and "does not have: hips ('Pelvis')" in proc.stderr
     out.unlink()
-    proc = _script(dance_bvh, "--output", str(out), "--frames", "40,50",
+    proc = _script(tmp_path, dance_bvh, "--output", str(out), "--frames", "40,50",
                    "--mapping", os.path.join(presets, "bandai_namco.json"))
     assert proc.returncode == 0 and out.is_file(), proc.stdout + proc.stderr
     if not models_shipped():
-        proc = _script(WALK, "--output", str(out), "--rows", "ground_truth,deftnet")
+        proc = _script(tmp_path, WALK, "--output", str(out), "--rows", "ground_truth,deftnet")
         assert proc.returncode == 1
         assert "model file missing" in proc.stderr or "onnxruntime is not available" in proc.stderr
 

@@ -8,6 +8,8 @@ import argparse
 import os
 import sys
 
+import _bpy_env
+
 
 def one_line(err) -> str:
     """The message of ``err`` (or a string) folded onto one line."""
@@ -38,11 +40,13 @@ def leave(code: int) -> None:
     """Exit with ``code``. Under the bpy wheel (bpy imported into plain Python) the process
     leaves without interpreter teardown: the 4.2 wheel crashes at exit once an add-on (the
     FBX or glTF importer) has registered operators, which would turn a success into a
-    segfault. Everything is written and flushed before that."""
+    segfault. Everything is written and flushed before that, and the temporary folders
+    :mod:`_bpy_env` made are removed."""
     sys.stdout.flush()
     sys.stderr.flush()
     inside_blender = os.path.basename(sys.argv[0]).lower().startswith("blender")
     if "bpy" in sys.modules and not inside_blender:
+        _bpy_env.discard_temporary()
         os._exit(code)
     sys.exit(code)
 

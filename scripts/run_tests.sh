@@ -4,6 +4,7 @@
 # Each Blender version gets its own virtual environment (.venv-bl<version>, the bpy wheel
 # from PyPI) and runs blender_tests/ against the installed extension; then the training
 # pipeline's smoke test runs in .venv-train (PyTorch, training only).
+# pip keeps no download cache (PyTorch and its CUDA wheels alone are ~4 GB).
 # Exits non-zero when any test fails or when no test ran.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,7 +29,7 @@ if [ -f scripts/training/smoke_test.py ]; then
   echo "=== training smoke test ==="
   if [ ! -x .venv-train/bin/python ] || ! .venv-train/bin/python -c "import torch, onnxruntime" 2>/dev/null; then
     "$(find_python 3.11)" -m venv .venv-train
-    .venv-train/bin/python -m pip install --quiet --disable-pip-version-check -r scripts/training/requirements.txt
+    .venv-train/bin/python -m pip install --quiet --disable-pip-version-check --no-cache-dir -r scripts/training/requirements.txt
   fi
   .venv-train/bin/python scripts/training/smoke_test.py || status=1
 fi

@@ -21,7 +21,7 @@ venv_for() {
     local python
     python=$(find_python "${PY[$v]}") || return 1
     "$python" -m venv "$dir" >&2 || return 1
-    "$dir/bin/python" -m pip install --quiet --disable-pip-version-check ${BPY[$v]} pytest \
+    "$dir/bin/python" -m pip install --quiet --disable-pip-version-check --no-cache-dir ${BPY[$v]} pytest \
       -r scripts/dev/evaluation-requirements.txt -r scripts/dev/cluster-requirements.txt >&2 \
       || return 1
   fi

@@ -19,6 +19,7 @@ import importlib.util
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -447,6 +448,24 @@ def main():
     ap.add_argument("--data", default=os.path.join(SHARED, "mocap"))
     ap.add_argument("--skeleton", default=os.path.join(SHARED, "h36m_skeleton.json"))
     args = ap.parse_args()
+    # every folder the checks (and the torchrun workers they start) make goes under one
+    # scratch folder, removed at the end: a CI machine's disk is not filled run after run
+    scratch = tempfile.mkdtemp(prefix="deftnet_smoke_")
+    before = os.environ.get("TMPDIR")
+    tempfile.tempdir = os.environ["TMPDIR"] = scratch
+    try:
+        return run_checks(args)
+    finally:
+        tempfile.tempdir = None
+        if before is None:
+            del os.environ["TMPDIR"]
+        else:
+            os.environ["TMPDIR"] = before
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def run_checks(args):
+    """Run every check that the data found allows; the exit status (0: all passed)."""
     results = [check("untrusted checkpoint", untrusted_checkpoint_refused),
                check("velocity pad", velocity_pad_base),
                check("horizon weights", horizon_weighting)]
@@ -463,7 +482,7 @@ def main():
             if not os.path.isfile(os.path.join(args.data, rel)):
                 print(f"FAIL: missing data file {os.path.join(args.data, rel)}")
                 return 1
-        out = tempfile.mkdtemp(prefix="deftnet_smoke_")
+        out = tempfile.mkdtemp(prefix="models_")
         results.append(check("mirror and augmentation",
                              lambda: mirror_and_body_augmentation(args.data)))
         results += [check(f"{m} training/export", lambda m=m: train_bvh(m, args.data, out))
