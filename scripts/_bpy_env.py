@@ -20,17 +20,23 @@ import tempfile
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+def inside_blender(argv: list[str] | None = None) -> bool:
+    """True when the process is Blender itself (``blender --python``), not the bpy wheel."""
+    argv = sys.argv if argv is None else argv
+    return os.path.basename(argv[0]).lower().startswith("blender")
+
+
 def script_args(argv: list[str] | None = None) -> list[str]:
     """The script's own arguments: after ``--`` inside Blender, else ``sys.argv[1:]``."""
     argv = sys.argv if argv is None else argv
     if "--" in argv:
         return argv[argv.index("--") + 1:]
-    if os.path.basename(argv[0]).lower().startswith("blender"):
+    if inside_blender(argv):
         return []
     return argv[1:]
 
 
-_TEMPORARY: list[str] = []   # the user folder start_bpy made, while it exists
+_TEMPORARY: list[str] = []   # the user folder temporary_user_folder made, while it exists
 
 
 def temporary_user_folder() -> str:
@@ -51,14 +57,15 @@ def start_bpy():
 
 
 def discard_temporary() -> None:
-    """Remove the temporary user folder that :func:`start_bpy` made and Blender's session
-    folder (``blender_*`` in the temporary directory). A bpy-wheel process that leaves
-    without interpreter teardown (``_cli.leave``) would otherwise leave both behind: a few
-    hundred MB each time once the extension is installed there."""
-    session = getattr(sys.modules.get("bpy"), "app", None)
-    session = session.tempdir if session is not None else ""
-    if os.path.basename(os.path.normpath(session)).startswith("blender_"):
-        shutil.rmtree(session, ignore_errors=True)
+    """Remove the folder :func:`temporary_user_folder` made and, under the bpy wheel,
+    Blender's session folder (``blender_*`` in the temporary directory; Blender itself
+    removes its own). A bpy-wheel process that leaves without interpreter teardown
+    (``_cli.leave``) would otherwise leave both behind: a few hundred MB each time once the
+    extension is installed there."""
+    if "bpy" in sys.modules and not inside_blender():
+        session = sys.modules["bpy"].app.tempdir
+        if os.path.basename(os.path.normpath(session)).startswith("blender_"):
+            shutil.rmtree(session, ignore_errors=True)
     while _TEMPORARY:
         shutil.rmtree(_TEMPORARY.pop(), ignore_errors=True)
 

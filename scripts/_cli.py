@@ -44,8 +44,7 @@ def leave(code: int) -> None:
     :mod:`_bpy_env` made are removed."""
     sys.stdout.flush()
     sys.stderr.flush()
-    inside_blender = os.path.basename(sys.argv[0]).lower().startswith("blender")
-    if "bpy" in sys.modules and not inside_blender:
+    if "bpy" in sys.modules and not _bpy_env.inside_blender():
         _bpy_env.discard_temporary()
         os._exit(code)
     sys.exit(code)
