@@ -59,7 +59,8 @@ def main(argv=None):
     model = AttModel(state["d_in"], d_model=hp["d_model"], num_stage=hp["num_stage"],
                      kernel_size=cfg["kernel_size"], dct_n=cfg["dct_n"],
                      input_n=cfg["input_frames"], output_n=cfg["output_frames"],
-                     future_pad=hp.get("future_pad", "last"))     # first-release checkpoints
+                     future_pad=hp.get("future_pad", "last"),     # first-release checkpoints
+                     second_window_nodes=hp.get("second_window_nodes"))
     model.load_state_dict(state["state_dict"])
     model.eval()
     mcfg = cfg["models"][args.model]

@@ -156,13 +156,20 @@ class AttModel(nn.Module):
     kept whole for the first frame and halved at every frame after it: frame 1 is the
     constant-velocity forecast, the limbs then come to rest within about two frames' travel).
     Canonical-joint layout: the hips are the first joint of each window.
+
+    ``second_window_nodes``: for a dual-window model, how many graph nodes the second window
+    (the last half of the channels) gets: None gives each of its channels a node of its own
+    (the paper); a smaller number projects its DCT features onto that many nodes by a learned
+    linear map (a smaller second-window branch). Only the first window's channels are read
+    out, so the output has ``D/2 + second_window_nodes`` channels then.
     """
 
     FUTURE_PADS = ("last", "velocity", "hips_velocity", "decaying_velocity")
     LIMB_DAMPING = 0.5
 
     def __init__(self, in_features, d_model=256, num_stage=12, kernel_size=10, dct_n=20,
-                 input_n=50, output_n=10, p_dropout=0.3, future_pad="last"):
+                 input_n=50, output_n=10, p_dropout=0.3, future_pad="last",
+                 second_window_nodes=None):
         super().__init__()
         if future_pad not in self.FUTURE_PADS:
             raise ValueError(f"future_pad must be one of {self.FUTURE_PADS}, got {future_pad!r}")
@@ -175,7 +182,18 @@ class AttModel(nn.Module):
             return nn.Sequential(nn.Conv1d(in_features, d_model, 6, bias=False), nn.ReLU(),
                                  nn.Conv1d(d_model, d_model, 5, bias=False), nn.ReLU())
         self.convQ, self.convK = encoder(), encoder()
-        self.gcn = GCN(2 * dct_n, d_model, num_stage, in_features, p_dropout)
+        nodes = in_features
+        self.w2_proj = None
+        if second_window_nodes is not None:
+            half = in_features // 2
+            if in_features % 2 or not 0 < second_window_nodes <= half:
+                raise ValueError(f"second_window_nodes must be in 1..{half} for a dual window "
+                                 f"of {in_features} channels, got {second_window_nodes}")
+            bound = math.sqrt(3.0 / half)                  # rows of unit norm on average
+            self.w2_proj = nn.Parameter(
+                torch.empty(second_window_nodes, half).uniform_(-bound, bound))
+            nodes = half + second_window_nodes
+        self.gcn = GCN(2 * dct_n, d_model, num_stage, nodes, p_dropout)
         c = torch.tensor(dct_matrix(self.L), dtype=torch.float32)
         self.register_buffer("dct", c[:dct_n].clone())                 # (K, L)
         self.register_buffer("idct", c.t()[:, :dct_n].clone())         # (L, K)
@@ -218,8 +236,13 @@ class AttModel(nn.Module):
                 v_hips = torch.index_select(v, 2, self.pad_hips)
                 pad = pad + self.pad_steps * v_hips + self.pad_damped * (v - v_hips)
         pad_dct = torch.matmul(self.dct, pad).transpose(1, 2)           # (B, D, K)
-        g = self.gcn(torch.cat((pad_dct, u), dim=2))[:, :, :k]          # (B, D, K)
-        return torch.matmul(self.idct, g.transpose(1, 2))               # (B, L, D)
+        feats = torch.cat((pad_dct, u), dim=2)                          # (B, D, 2K)
+        if self.w2_proj is not None:                                    # (B, D/2 + r, 2K)
+            half = d // 2
+            feats = torch.cat((feats[:, :half], torch.matmul(self.w2_proj, feats[:, half:])),
+                              dim=1)
+        g = self.gcn(feats)[:, :, :k]                                   # (B, nodes, K)
+        return torch.matmul(self.idct, g.transpose(1, 2))               # (B, L, nodes)
 
 
 class FutureHead(nn.Module):
@@ -238,21 +261,26 @@ def dual_window_state(single_state, dual_model):
 
     The single-window (HistRep) state's encoders read only W1's channels (W2's conv weights
     are zero), its adjacency fills the W1 and the W2 diagonal blocks (no cross-window edges
-    yet) and its batch-norm statistics serve both halves. The first D output channels of the
+    yet) and its batch-norm statistics serve both halves (a smaller second-window branch
+    gets their first rows, and its projection keeps ``dual_model``'s own initial values). The first D output channels of the
     result then equal the single-window model's output exactly (eval mode), so fine-tuning
     starts at the baseline and learns how far to use the history window.
     """
     out = {}
     for name, target in dual_model.state_dict().items():
-        src = single_state[name]
-        if src.shape == target.shape:
+        src = single_state.get(name)
+        if src is None and name == "w2_proj":
+            out[name] = target.clone()
+        elif src.shape == target.shape:
             out[name] = src.clone()
         elif src.dim() == 3 and target.shape[1] == 2 * src.shape[1]:     # conv (d, D, k)
             out[name] = torch.cat((src, torch.zeros_like(src)), dim=1)
-        elif src.dim() == 2 and target.shape == (2 * src.shape[0], 2 * src.shape[1]):
-            out[name] = torch.block_diag(src, src)                          # adjacency
-        elif src.dim() == 1 and target.shape[0] == 2 * src.shape[0]:       # BN node x feature
-            out[name] = torch.cat((src, src))
+        elif (src.dim() == 2 and target.shape[0] == target.shape[1]
+              and src.shape[0] == src.shape[1] < target.shape[0] <= 2 * src.shape[0]):
+            extra = target.shape[0] - src.shape[0]                          # adjacency
+            out[name] = torch.block_diag(src, src[:extra, :extra])
+        elif src.dim() == 1 and src.shape[0] < target.shape[0] <= 2 * src.shape[0]:
+            out[name] = torch.cat((src, src[:target.shape[0] - src.shape[0]]))  # BN node x feat
         else:
             raise ValueError(f"{name}: cannot widen {tuple(src.shape)} to {tuple(target.shape)}")
     return out

@@ -122,27 +122,36 @@ def train_bvh(model, data, out):
 
 
 def widened_start(data, out):
-    """DeFT-Net started from the HistRep checkpoint reproduces HistRep, then trains."""
+    """DeFT-Net started from the HistRep checkpoint reproduces HistRep, with the paper's
+    second-window branch and with a smaller one, then trains (the smaller one)."""
     import torch
     from models import AttModel, dual_window_state, load_checkpoint
     state = load_checkpoint(os.path.join(out, "histrep.pt"))
     hp = dict(d_model=state["hp"]["d_model"], num_stage=state["hp"]["num_stage"],
               future_pad=state["hp"]["future_pad"])
-    single, dual = AttModel(state["d_in"], **hp), AttModel(2 * state["d_in"], **hp)
+    single = AttModel(state["d_in"], **hp)
     single.load_state_dict(state["state_dict"])
-    dual.load_state_dict(dual_window_state(state["state_dict"], dual))
-    single.eval(), dual.eval()
+    single.eval()
     x = torch.randn(4, 50, 2 * state["d_in"]) * 300.0
-    with torch.no_grad():
-        diff = float((dual(x)[..., :state["d_in"]] - single(x[..., :state["d_in"]])).abs().max())
-    assert diff < 1e-3, diff
+    worst = 0.0
+    for nodes in (None, 8):
+        dual = AttModel(2 * state["d_in"], second_window_nodes=nodes, **hp)
+        dual.load_state_dict(dual_window_state(state["state_dict"], dual))
+        dual.eval()
+        with torch.no_grad():
+            y = dual(x)
+            diff = float((y[..., :state["d_in"]] - single(x[..., :state["d_in"]])).abs().max())
+        assert y.shape[-1] == state["d_in"] + (nodes or state["d_in"]), y.shape
+        assert diff < 1e-3, (nodes, diff)
+        worst = max(worst, diff)
     s = train.main(["--model", "deftnet", "--data", data, "--out", os.path.join(out, "widened"),
                     "--train-files", TRAIN, "--val-files", VAL,
-                    "--init", os.path.join(out, "histrep.pt"), "--horizon-weights", "early"]
-                   + TINY)
-    assert s["onnx_parity_max_abs_mm"] < 1e-3 and s["horizon_weights"] == "early"
-    return (f"DeFT-Net widened from HistRep matches it to {diff:.1e} mm and trains "
-            "(early horizon weights)")
+                    "--init", os.path.join(out, "histrep.pt"), "--horizon-weights", "early",
+                    "--second-window-nodes", "8"] + TINY)
+    assert s["onnx_parity_max_abs_mm"] < 1e-3 and s["horizon_weights"] == "early", s
+    assert s["second_window_nodes"] == 8, s
+    return (f"DeFT-Net widened from HistRep matches it to {worst:.1e} mm (second window on "
+            "57 and on 8 nodes) and trains (early horizon weights, 8 nodes)")
 
 
 def velocity_pad_base():

@@ -110,6 +110,10 @@ def parse(argv=None):
     ap.add_argument("--mirror", action=argparse.BooleanOptionalAction, default=True,
                     help="mirror a random half of every batch left/right")
     ap.add_argument("--weight-decay", type=float, default=0.0, help="AdamW weight decay")
+    ap.add_argument("--second-window-nodes", type=int, default=None,
+                    help="deftnet: graph nodes of the second window (default: one per channel, "
+                         "the paper; fewer: a smaller second-window branch, its channels "
+                         "projected onto that many nodes)")
     ap.add_argument("--horizon-weights", choices=HORIZON_WEIGHTS, default="uniform",
                     help="loss weight of the future frames: uniform (the paper), early "
                          "(proportional to 1/sqrt(frame), mean 1: the first frames weigh more), "
@@ -297,10 +301,16 @@ def run_training(args, hp, group):
     hp["future_pad"] = (args.future_pad or (init or {}).get("hp", {}).get("future_pad")
                         or "velocity")
     mcfg["future_pad"] = hp["future_pad"]
+    hp["second_window_nodes"] = (args.second_window_nodes
+                                 or (init or {}).get("hp", {}).get("second_window_nodes"))
+    if hp["second_window_nodes"] and not mcfg.get("dual_window"):
+        raise SystemExit(f"error: --second-window-nodes needs a dual-window model, "
+                         f"not {args.model}")
     model = AttModel(d_in, d_model=hp["d_model"], num_stage=hp["num_stage"],
                      kernel_size=cfg["kernel_size"], dct_n=cfg["dct_n"],
                      input_n=cfg["input_frames"], output_n=cfg["output_frames"],
-                     future_pad=hp["future_pad"])
+                     future_pad=hp["future_pad"],
+                     second_window_nodes=hp["second_window_nodes"])
     if init:
         if init["d_in"] == d_in:
             model.load_state_dict(init["state_dict"])
@@ -432,6 +442,7 @@ def run_training(args, hp, group):
                    "init": args.init, "start_epoch": args.start_epoch,
                    "augment_copies": args.augment if args.format == "bvh" else 0,
                    "mirror": bool(mirror), "weight_decay": args.weight_decay,
+                   "second_window_nodes": hp["second_window_nodes"],
                    "horizon_weights": args.horizon_weights, "rollout_frames": frames,
                    "lr_end": args.lr_end or GAMMA_END[args.model], "split_file": args.split,
                    "data_format": args.format, "torch": torch.__version__,
