@@ -386,6 +386,38 @@ def test_evaluate_refuses_clips_too_short_for_any_window(tmp_path):
 
 
 @needs_mocap
+def test_evaluate_scores_groups_and_the_generalisation_gap_world_and_root_relative(tmp_path):
+    """A held-out person's walk and a held-out style's walk: each group of ``split.groups``
+    is scored on its own, and the gap is the people's error at 400 ms over the styles', in
+    the world and root-relative; with fewer than 10 frames there is no gap to report."""
+    person, style = "cmu_cc/003_01.bvh", "bandai_namco/dataset-1_walk_proud_001.bvh"
+    for rel in (person, style):
+        shutil.copy(os.path.join(MOCAP, rel), tmp_path / os.path.basename(rel))
+    evaluate = load_script("evaluate")
+    common = ["--data", str(tmp_path), "--format", "bvh", "--all-files", "--threads", "1",
+              "--models", "zero_velocity,constant_velocity"]
+    rep = evaluate.main(common)
+    groups = rep["groups"]
+    assert {"cmu03", "held_out_people_walking", "bandai_namco",
+            "bandai_namco_walking"} <= set(groups), sorted(groups)
+    assert "cmu05" not in groups
+    windows = {c["clip"]: c["windows"] for c in rep["clips"]}
+    assert groups["held_out_people_walking"]["windows"] == windows["003_01.bvh"] > 0
+    assert groups["bandai_namco_walking"]["windows"] == windows[os.path.basename(style)] > 0
+    people, styles = groups["held_out_people_walking"], groups["bandai_namco_walking"]
+    for key, gap in (("mpjpe_mm", rep["generalisation_gap_400ms"]),
+                     ("mpjpe_root_relative_mm", rep["generalisation_gap_400ms_root_relative"])):
+        assert set(gap) == {"zero_velocity", "constant_velocity"}
+        for m, g in gap.items():
+            assert g == round(people[key][m][9] / styles[key][m][9], 3) > 0
+    assert (rep["generalisation_gap_400ms"]["zero_velocity"]
+            != rep["generalisation_gap_400ms_root_relative"]["zero_velocity"])
+    short = evaluate.main(common + ["--frames", "5"])
+    assert short["generalisation_gap_400ms"] == short["generalisation_gap_400ms_root_relative"] == {}
+    assert len(short["groups"]["held_out_people_walking"]["mpjpe_mm"]["zero_velocity"]) == 5
+
+
+@needs_mocap
 def test_evaluate_maps_cmu_original_naming_and_takes_a_mapping(tmp_path):
     """A clip renamed to CMU's original joint names scores exactly as under its own names,
     mapped from structure or with ``--mapping``; a preset that does not fit skips the clip."""

@@ -23,7 +23,9 @@ FILE.json`` (a rig mapping preset) when given, else from each file's skeleton st
 By person: the report's ``groups`` score each group of files of ``models.json``
 ``split.groups`` on its own (each known person, CMU subjects; the held-out styles of the
 performers who are also in training), and ``generalisation_gap_400ms`` divides the error
-at 400 ms of the held-out people's walking by that of the held-out styles' walking.
+at 400 ms of the held-out people's walking by that of the held-out styles' walking
+(``generalisation_gap_400ms_root_relative``: the same for the root-relative error, which
+leaves the hips trajectory out).
 ``--body NAME`` scores the clips retargeted to another body (:data:`BODY_VARIANTS`:
 proportions, and rigs that place the spine, neck and hips joints elsewhere); ``--bodies`` scores every one and reports each model's
 sensitivity at 400 ms (the largest relative change from the captured body: in mm, per
@@ -352,7 +354,8 @@ def group_curves(cfg, clips_info, errs, rel):
     """The curves of each group of ``split.groups`` in ``models.json`` (each known person;
     the training performers' held-out styles; the motion the generalisation gap compares)
     and that gap per model: error at 400 ms of the group ``split.gap.people`` over that of
-    ``split.gap.styles``."""
+    ``split.gap.styles``, in the world and root-relative (``(groups, gap, gap_root_relative)``;
+    the gaps are empty when a group has no window or the frames stop before 400 ms)."""
     split = cfg.get("split", {})
     names = [os.path.basename(c["clip"]) for c in clips_info for _ in range(c["windows"])]
     out = {}
@@ -365,11 +368,12 @@ def group_curves(cfg, clips_info, errs, rel):
                       "mpjpe_root_relative_mm": _curves(rel, sel)}
     gap_of = split.get("gap", {})
     people, styles = out.get(gap_of.get("people")), out.get(gap_of.get("styles"))
-    gap = {}
-    if people and styles and len(next(iter(errs.values()))[0]) >= 10:
-        gap = {m: round(v[9] / styles["mpjpe_mm"][m][9], 3)
-               for m, v in people["mpjpe_mm"].items() if v and styles["mpjpe_mm"][m]}
-    return out, gap
+    def gap(key):
+        if not (people and styles and len(next(iter(errs.values()))[0]) >= 10):
+            return {}
+        return {m: round(v[9] / styles[key][m][9], 3)
+                for m, v in people[key].items() if v and styles[key][m]}
+    return out, gap("mpjpe_mm"), gap("mpjpe_root_relative_mm")
 
 
 def run(args, cfg, predictor, retimed):
@@ -421,8 +425,9 @@ def run(args, cfg, predictor, retimed):
     if rel is not None:
         report["mpjpe_root_relative_mm"] = _curves(rel)
     if args.format == "bvh" and w:
-        report["groups"], report["generalisation_gap_400ms"] = group_curves(
-            cfg, clips_info, errs, rel)
+        (report["groups"], report["generalisation_gap_400ms"],
+         report["generalisation_gap_400ms_root_relative"]) = group_curves(cfg, clips_info, errs,
+                                                                           rel)
     if args.body:
         report["body"] = args.body
     if args.format == "h36m":
