@@ -154,8 +154,12 @@ class AttModel(nn.Module):
     to the hips damped by half per frame from the first: the trajectory continues, the limbs
     do not fly off), or ``"decaying_velocity"`` (the same, but each joint's own velocity
     kept whole for the first frame and halved at every frame after it: frame 1 is the
-    constant-velocity forecast, the limbs then come to rest within about two frames' travel).
-    Canonical-joint layout: the hips are the first joint of each window.
+    constant-velocity forecast, the limbs then come to rest within about two frames' travel),
+    or ``"mean_hips_velocity"`` (the decaying velocity, except that the velocity the whole
+    pose is carried at settles, by the same halving, from the last frame's hips velocity to
+    the hips' mean velocity over the last :data:`HIPS_MEAN_FRAMES` observed frames: frame 1
+    is still constant velocity, but the swing of the hips' speed within a step is not
+    carried forward). Canonical-joint layout: the hips are the first joint of each window.
 
     ``second_window_nodes``: for a dual-window model, how many graph nodes the second window
     (the last half of the channels) gets: None gives each of its channels a node of its own
@@ -164,8 +168,10 @@ class AttModel(nn.Module):
     out, so the output has ``D/2 + second_window_nodes`` channels then.
     """
 
-    FUTURE_PADS = ("last", "velocity", "hips_velocity", "decaying_velocity")
+    FUTURE_PADS = ("last", "velocity", "hips_velocity", "decaying_velocity",
+                   "mean_hips_velocity")
     LIMB_DAMPING = 0.5
+    HIPS_MEAN_FRAMES = 25
 
     def __init__(self, in_features, d_model=256, num_stage=12, kernel_size=10, dct_n=20,
                  input_n=50, output_n=10, p_dropout=0.3, future_pad="last",
@@ -205,7 +211,8 @@ class AttModel(nn.Module):
         steps = [0.0] * kernel_size + [float(i) for i in range(1, output_n + 1)]
         self.register_buffer("pad_steps", torch.tensor(steps).reshape(-1, 1),
                              persistent=False)                      # (L, 1)
-        d, first = self.LIMB_DAMPING, 0 if future_pad == "decaying_velocity" else 1
+        d = self.LIMB_DAMPING
+        first = 0 if future_pad in ("decaying_velocity", "mean_hips_velocity") else 1
         damped = [0.0] * kernel_size + [sum(d ** j for j in range(first, first + i))
                                         for i in range(1, output_n + 1)]
         self.register_buffer("pad_damped", torch.tensor(damped).reshape(-1, 1),
@@ -233,7 +240,12 @@ class AttModel(nn.Module):
             if self.future_pad == "velocity":
                 pad = pad + self.pad_steps * v
             else:
-                v_hips = torch.index_select(v, 2, self.pad_hips)
+                if self.future_pad == "mean_hips_velocity":
+                    span = self.HIPS_MEAN_FRAMES
+                    mean = (src[:, n - 1:n] - src[:, n - 1 - span:n - span]) / span
+                    v_hips = torch.index_select(mean, 2, self.pad_hips)
+                else:
+                    v_hips = torch.index_select(v, 2, self.pad_hips)
                 pad = pad + self.pad_steps * v_hips + self.pad_damped * (v - v_hips)
         pad_dct = torch.matmul(self.dct, pad).transpose(1, 2)           # (B, D, K)
         feats = torch.cat((pad_dct, u), dim=2)                          # (B, D, 2K)

@@ -159,12 +159,14 @@ def velocity_pad_base():
     coefficients of 20 frames: nothing is truncated): constant velocity, or the pose carried
     at the hips' velocity with each joint's own velocity damped from the first frame
     (``hips_velocity``) or from the second (``decaying_velocity``: frame 1 is constant
-    velocity)."""
+    velocity), and with the pose's velocity settling on the hips' mean velocity of the last
+    25 frames (``mean_hips_velocity``)."""
     import torch
     from models import AttModel
     worst = 0.0
     for pad, channels in (("velocity", 57), ("hips_velocity", 57), ("hips_velocity", 114),
-                          ("decaying_velocity", 57), ("decaying_velocity", 114)):
+                          ("decaying_velocity", 57), ("decaying_velocity", 114),
+                          ("mean_hips_velocity", 57), ("mean_hips_velocity", 114)):
         model = AttModel(channels, d_model=32, num_stage=1, future_pad=pad)
         with torch.no_grad():
             model.gcn.gc7.weight.zero_()
@@ -178,9 +180,10 @@ def velocity_pad_base():
         if pad == "velocity":
             base = x[:, -1:] + k * v[:, None]
         else:
-            hips = v.reshape(3, -1, 19, 3)[:, :, :1].expand(3, channels // 57, 19, 3)
+            carried = (x[:, -1] - x[:, -26]) / 25.0 if pad == "mean_hips_velocity" else v
+            hips = carried.reshape(3, -1, 19, 3)[:, :, :1].expand(3, channels // 57, 19, 3)
             hips = hips.reshape(3, channels)
-            first = 0 if pad == "decaying_velocity" else 1
+            first = 1 if pad == "hips_velocity" else 0
             damped = torch.tensor([sum(0.5 ** j for j in range(first, first + i))
                                    for i in range(1, 11)])
             base = x[:, -1:] + k * hips[:, None] + damped.reshape(1, -1, 1) * (v - hips)[:, None]

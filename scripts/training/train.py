@@ -100,8 +100,10 @@ def parse(argv=None):
                     help="residual base of the future frames: the last pose repeated (the "
                          "paper), constant-velocity extrapolation, or the pose carried at the "
                          "hips' velocity with the limbs' own velocity damped from the first "
-                         "frame (hips_velocity) or from the second (decaying_velocity); see "
-                         "models.AttModel (default: the --init checkpoint's, else velocity)")
+                         "frame (hips_velocity) or from the second (decaying_velocity), or "
+                         "the latter settling on the hips' mean velocity of the last second "
+                         "(mean_hips_velocity); see models.AttModel (default: the --init "
+                         "checkpoint's, else velocity)")
     ap.add_argument("--body", choices=("canonical", "performer"), default="canonical",
                     help="bvh: move every window onto the canonical body of models.json "
                          "(body-invariant model) or keep the performer's own bones")
