@@ -283,6 +283,8 @@ def dual_window_state(single_state, dual_model):
         src = single_state.get(name)
         if src is None and name == "w2_proj":
             out[name] = target.clone()
+        elif src is None:
+            raise ValueError(f"{name}: not in the single-window state")
         elif src.shape == target.shape:
             out[name] = src.clone()
         elif src.dim() == 3 and target.shape[1] == 2 * src.shape[1]:     # conv (d, D, k)

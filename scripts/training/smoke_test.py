@@ -5,7 +5,9 @@
 Trains tiny HistRep and DeFT-Net models for a few iterations on one training and one
 validation clip, exports both to ONNX (train.py fails when the onnxruntime output differs
 from PyTorch by 1e-3 mm or more), runs them through the add-on's Predictor and checks that
-a DeFT-Net widened from the HistRep checkpoint (``--init``) reproduces HistRep. Then the
+a DeFT-Net widened from the HistRep checkpoint (``--init``) reproduces HistRep, with the
+full and with a smaller second-window branch, and that impossible branch sizes are refused
+in one line. Then the
 same with ``--format h36m`` on files it writes in the Human3.6M exp-map layout (S11 train,
 S1 validation, S5 test, with an anchor CSV), and scripts/evaluate.py --format h36m on the
 exported 22-joint models, which must report the paper's 32-joint metric. Last,
@@ -152,6 +154,30 @@ def widened_start(data, out):
     assert s["second_window_nodes"] == 8, s
     return (f"DeFT-Net widened from HistRep matches it to {worst:.1e} mm (second window on "
             "57 and on 8 nodes) and trains (early horizon weights, 8 nodes)")
+
+
+def second_window_refusals(data, out):
+    """A second-window size the model cannot have, or one that differs from the checkpoint
+    it continues, is refused in one line before anything is written."""
+    cases = ((["--model", "histrep", "--second-window-nodes", "4"],
+              "error: --second-window-nodes needs a dual-window model, not histrep"),
+             (["--model", "deftnet", "--second-window-nodes", "0"],
+              "second_window_nodes must be in 1..57 for a dual window of 114 channels, got 0"),
+             (["--model", "deftnet", "--init", os.path.join(out, "deftnet.pt"),
+               "--second-window-nodes", "8"],
+              "has a second-window branch of 57 nodes, not 8: continue it without "
+              "--second-window-nodes"))
+    for i, (args, said) in enumerate(cases):
+        dest = os.path.join(out, f"refused_{i}")
+        try:
+            train.main(args + ["--data", data, "--out", dest, "--train-files", TRAIN,
+                               "--val-files", VAL] + TINY)
+        except (SystemExit, ValueError) as exc:
+            assert said in str(exc) and "\n" not in str(exc), (args, str(exc))
+        else:
+            raise AssertionError(f"{args} trained")
+        assert not os.path.isdir(dest) or not os.listdir(dest), os.listdir(dest)
+    return f"{len(cases)} impossible second-window sizes refused in one line, nothing written"
 
 
 def velocity_pad_base():
@@ -504,6 +530,8 @@ def run_checks(args):
                                  lambda: predictor_runs(args.data, out)))
             results.append(check("DeFT-Net widened from a HistRep checkpoint",
                                  lambda: widened_start(args.data, out)))
+            results.append(check("second-window size refusals",
+                                 lambda: second_window_refusals(args.data, out)))
             results.append(check("rollout training",
                                  lambda: rollout_training(args.data, out)))
         results.append(check("torchrun DDP parity", lambda: ddp_parity(args.data)))

@@ -303,11 +303,17 @@ def run_training(args, hp, group):
     hp["future_pad"] = (args.future_pad or (init or {}).get("hp", {}).get("future_pad")
                         or "velocity")
     mcfg["future_pad"] = hp["future_pad"]
-    hp["second_window_nodes"] = (args.second_window_nodes
-                                 or (init or {}).get("hp", {}).get("second_window_nodes"))
-    if hp["second_window_nodes"] and not mcfg.get("dual_window"):
+    init_nodes = (init or {}).get("hp", {}).get("second_window_nodes")
+    hp["second_window_nodes"] = (init_nodes if args.second_window_nodes is None
+                                 else args.second_window_nodes)
+    if hp["second_window_nodes"] is not None and not mcfg.get("dual_window"):
         raise SystemExit(f"error: --second-window-nodes needs a dual-window model, "
                          f"not {args.model}")
+    if init and init["d_in"] == d_in and hp["second_window_nodes"] != init_nodes:
+        full = d_in // 2
+        raise SystemExit(f"error: {args.init} has a second-window branch of "
+                         f"{init_nodes or full} nodes, not {hp['second_window_nodes'] or full}: "
+                         f"continue it without --second-window-nodes")
     model = AttModel(d_in, d_model=hp["d_model"], num_stage=hp["num_stage"],
                      kernel_size=cfg["kernel_size"], dct_n=cfg["dct_n"],
                      input_n=cfg["input_frames"], output_n=cfg["output_frames"],
