@@ -3,6 +3,8 @@ import json
 import os
 from typing import Any
 
+import numpy as np
+
 from .errors import DeftNetError
 
 MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
@@ -31,6 +33,13 @@ def load_config(model_dir: str | None = None) -> dict[str, Any]:
 def history_shift(model_cfg: dict[str, Any], period: float) -> int:
     """Frames between a pose and its dual-window partner: round(cycles * period) + offset."""
     return int(round(model_cfg.get("period_cycles", 1) * float(period))) + int(model_cfg.get("offset", 0))
+
+
+def shift_cycle(model_cfg: dict[str, Any], shift: Any) -> np.ndarray:
+    """The gait cycle (whole frames) behind dual-window ``shift`` (an int or an array): the
+    inverse of :func:`history_shift`."""
+    frames = np.asarray(shift, dtype=np.float64) - int(model_cfg.get("offset", 0))
+    return np.rint(frames / float(model_cfg.get("period_cycles", 1))).astype(np.int64)
 
 
 def skeleton_of(cfg: dict[str, Any]) -> str:

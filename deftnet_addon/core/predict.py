@@ -18,9 +18,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import body, h36m_layout
-from .config import CANONICAL_SKELETON, canonical_bones, history_shift, load_config, skeleton_of
+from .config import (CANONICAL_SKELETON, canonical_bones, history_shift, load_config,
+                     shift_cycle, skeleton_of)
 from .features import resample, world_to_yup_mm, yup_mm_to_world
 from .period import estimate_period, period_from_contacts
+from .pose_blend import blend_pose, check_weights
 from .skeleton import CANONICAL_JOINTS
 from .windows import HistoryError, model_inputs, required_history
 from .errors import DeftNetError
@@ -99,6 +101,11 @@ class Predictor:
                 raise PredictError(f"unknown model {name!r}; known: "
                                    + ", ".join(self.config["models"]))
             self.sessions[name] = self._session(ort, name)
+            if "pose_blend" in self.config["models"][name]:
+                try:
+                    check_weights(self.config["models"][name]["pose_blend"])
+                except ValueError as exc:
+                    raise PredictError(f"models.json, {name}: {exc}") from None
 
     def _session(self, ort, name):
         path = os.path.join(self.model_dir, self.config["models"][name]["file"])
@@ -143,7 +150,9 @@ class Predictor:
         """Future Y-up mm poses (B, frames, J, 3) from histories (B, H, J, 3) at 25 fps.
 
         bones (B, J) or (J,): the performers' bone lengths in mm (a body-invariant model's
-        forecast has exactly these), by default measured on the histories."""
+        forecast has exactly these), by default measured on the histories. A model with
+        ``pose_blend`` weights gets its pose blended with the last and the last cycle's
+        (:mod:`.pose_blend`)."""
         frames = int(frames or self.config.get("rollout_frames", 25))
         ext = np.asarray(history, dtype=np.float64)
         j = ext.shape[2]
@@ -157,7 +166,14 @@ class Predictor:
             inv = frame.model_to_yup(frame.denormalise(y))
             ext = np.concatenate((ext, inv), axis=1)
             produced += self.n_output
-        return ext[:, ext.shape[1] - produced:][:, :frames]
+        out = ext[:, ext.shape[1] - produced:][:, :frames]
+        weights = self.config["models"][model].get("pose_blend")
+        if weights is None or self.skeleton != CANONICAL_SKELETON:
+            return out
+        history = ext[:, :ext.shape[1] - produced]
+        lengths = body.bone_lengths(history) if bones is None else bones
+        return blend_pose(out, history, weights, lengths,
+                          None if shifts is None else shift_cycle(self.config["models"][model], shifts))
 
     # ---- high level: world positions at any fps ----------------------------------------
     def _require_canonical(self):

@@ -80,6 +80,7 @@ def h36m_checks(skeleton):
     with open(os.path.join(out, "models.json"), encoding="utf-8") as fh:
         cfg = json.load(fh)
     assert cfg["skeleton"] == "h36m22" and len(cfg["joints"]) == 22, cfg["joints"]
+    assert not any("pose_blend" in m for m in cfg["models"].values())   # the shipped one's
     assert cfg["split"]["test"] == ["S5"] and cfg["split"]["validation"] == ["S1"]
     pred = Predictor(out, threads=1)
     try:

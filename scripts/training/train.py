@@ -268,6 +268,7 @@ def run_training(args, hp, group):
                          "pass: give --rollout-frames (e.g. 25)")
     os.makedirs(args.out, exist_ok=True)
     mcfg = dict(cfg["models"][args.model])
+    mcfg.pop("pose_blend", None)        # fitted to one network (fit_pose_blend.py), not this one
     canonical = args.format == "bvh" and args.body == "canonical"
     bones = cfg["body"]["canonical_bone_mm"] if canonical else None
     mcfg["body_invariant"] = canonical
@@ -456,8 +457,12 @@ def run_training(args, hp, group):
                    "data_format": args.format, "torch": torch.__version__,
                    "processes": group.world, "device": dev.type}
         out_cfg_path = os.path.join(args.out, "models.json")
-        out_cfg = load_config(args.out) if os.path.exists(out_cfg_path) else copy.deepcopy(cfg)
+        fresh = not os.path.exists(out_cfg_path)
+        out_cfg = copy.deepcopy(cfg) if fresh else load_config(args.out)
         out_cfg.pop("_dir", None)
+        if fresh:                       # the shipped networks' pose blends are theirs alone
+            for entry in out_cfg["models"].values():
+                entry.pop("pose_blend", None)
         out_cfg["models"][args.model] = dict(mcfg, training=summary)
         with open(out_cfg_path, "w", encoding="utf-8") as fh:
             json.dump(out_cfg, fh, indent=2)
