@@ -49,7 +49,18 @@ def test_periodicity_is_zero_for_repeating_motion_and_infinite_without_a_cycle()
     assert pose_blend.periodicity(h, [27])[0] > 50.0            # the wrong cycle does not repeat
     assert np.isinf(pose_blend.periodicity(h, [85])[0])        # needs cycle + 10 frames
     assert np.isinf(pose_blend.periodicity(h, [0])[0])
-    assert list(pose_blend.band_of([5.0, 20.0, 39.9, 500.0, np.inf], [20, 40, 80])) == [0, 1, 1, 3, 3]
+
+
+def test_periodicity_bands_are_in_leg_lengths_so_a_larger_body_is_not_less_periodic():
+    h = np.concatenate((history(), history()))                # two windows, cycles 27 and 28
+    bones = body.bone_lengths(h)
+    leg = body.leg_length(bones)[0]
+    score = pose_blend.periodicity(h[:1], [27])[0]
+    edges = [0.5 * score / leg, 2.0 * score / leg]
+    assert list(pose_blend.periodicity_band(h, [27, 28], bones, edges)) == [1, 0]
+    for s in (0.7, 1.4):                                        # the same motion, another size
+        assert list(pose_blend.periodicity_band(s * h, [27, 28], s * bones, edges)) == [1, 0]
+    assert list(pose_blend.periodicity_band(h, [85, 0], bones, edges)) == [2, 2]  # no cycle
 
 
 def _forecast(h, frames=25, seed=1):
@@ -76,7 +87,7 @@ def test_blend_with_the_previous_cycle_replays_repeating_motion_and_keeps_the_bo
     h = history()
     bones = body.bone_lengths(h)
     f = _forecast(h)
-    w = {"bands_mm": [20.0], "model": [[0.0] * 25, [1.0] * 25],
+    w = {"bands_leg": [0.02], "model": [[0.0] * 25, [1.0] * 25],
          "previous_cycle": [[1.0] * 25, [0.0] * 25]}
     out = pose_blend.blend_pose(f, h, w, bones, cycle=[28])     # periodic: band 0, the cycle
     rel = lambda x: x - x[:, :, :1]
@@ -91,16 +102,19 @@ def test_blend_with_the_previous_cycle_replays_repeating_motion_and_keeps_the_bo
         assert np.allclose(lengths, bones[None, None], rtol=1e-9, atol=1e-9)
     with pytest.raises(ValueError, match="needs the gait cycle"):
         pose_blend.blend_pose(f, h, w, bones)
+    for s in (0.8, 1.3):                          # a body s times as large: s times the blend
+        big = pose_blend.blend_pose(s * f, s * h, mixed, s * bones, cycle=[27])
+        assert np.abs(big - s * pose_blend.blend_pose(f, h, mixed, bones, cycle=[27])).max() < 1e-6
 
 
 @pytest.mark.parametrize("weights, message", [
     ({"model": []}, "finite weights"),
     ({"model": [1.0, float("nan")]}, "finite weights"),
-    ({"model": [1.0], "bands_mm": [20.0], "previous_cycle": [0.0]}, "needs 2 rows"),
-    ({"model": [[1.0], [1.0]], "bands_mm": [20.0]}, "needs previous_cycle"),
-    ({"model": [[1.0], [1.0], [1.0]], "bands_mm": [40.0, 20.0],
+    ({"model": [1.0], "bands_leg": [0.02], "previous_cycle": [0.0]}, "needs 2 rows"),
+    ({"model": [[1.0], [1.0]], "bands_leg": [0.02]}, "needs previous_cycle"),
+    ({"model": [[1.0], [1.0], [1.0]], "bands_leg": [0.04, 0.02],
       "previous_cycle": [[0.0], [0.0], [0.0]]}, "must increase"),
-    ({"model": [[1.0], [1.0]], "bands_mm": [20.0], "previous_cycle": [[0.0]]}, "match"),
+    ({"model": [[1.0], [1.0]], "bands_leg": [0.02], "previous_cycle": [[0.0]]}, "match"),
 ])
 def test_unusable_weights_are_refused(weights, message):
     with pytest.raises(ValueError, match=message):
@@ -173,7 +187,7 @@ def test_fit_script_fits_scores_and_writes_a_models_json(tmp_path):
     written = json.loads(out.read_text())
     for m, r in rep["models"].items():
         w = r["weights"]
-        rows = len(w.get("bands_mm", [])) + 1
+        rows = len(w.get("bands_leg", [])) + 1
         assert np.shape(w["model"]) == ((rows, 25) if m == "deftnet" else (25,))
         assert ("previous_cycle" in w) == (m == "deftnet")
         scored = r["scores (mean world, mean root-relative, frame 1 world)"]

@@ -12,13 +12,14 @@ frame t (the cycle wrapped as often as needed to stay in the history). The hips 
 stays the model's, and every bone keeps the performer's length (the blend only turns bones).
 The weights (a, b) are least-squares fits on the validation part (``scripts/training/
 fit_pose_blend.py``). A model with a period (DeFT-Net's dual window) has one row of weights
-per band of :func:`periodicity`, i.e. how closely the last cycle repeated the one before it;
-a model without one (HistRep) has one row and no ``b``.
+per band of :func:`periodicity` over the performer's leg length (how closely the last cycle
+repeated the one before it, in the body's own units, so that a larger body is not judged less
+periodic); a model without one (HistRep) has one row and no ``b``.
 """
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .body import with_bone_lengths
+from .body import leg_length, with_bone_lengths
 
 PERIODICITY_FRAMES = 10
 """Observed frames whose pose is compared with the pose one cycle before (:func:`periodicity`)."""
@@ -51,10 +52,13 @@ def previous_cycle(history: ArrayLike, cycle: ArrayLike, frames: int) -> np.ndar
     return h[np.arange(b)[:, None], np.clip(idx, 0, n - 1)]
 
 
-def band_of(score: ArrayLike, bands_mm) -> np.ndarray:
-    """Band index (B,) of each periodicity score: 0 below ``bands_mm[0]``, ..., and
-    ``len(bands_mm)`` at or above the last edge (or no period)."""
-    return np.searchsorted(np.asarray(bands_mm, dtype=np.float64), np.asarray(score), side="right")
+def periodicity_band(history: ArrayLike, cycle: ArrayLike, bones: ArrayLike,
+                     bands_leg) -> np.ndarray:
+    """Band index (B,) of each window's :func:`periodicity` over the leg length of ``bones``
+    (B, J) or (J,): 0 below ``bands_leg[0]``, ..., ``len(bands_leg)`` at or above the last
+    edge or without a cycle."""
+    score = periodicity(history, cycle) / np.maximum(leg_length(bones), 1e-6)
+    return np.searchsorted(np.asarray(bands_leg, dtype=np.float64), score, side="right")
 
 
 def _per_frame(rows, frames):
@@ -69,20 +73,20 @@ def _per_frame(rows, frames):
 def check_weights(weights: dict) -> None:
     """Raise ValueError unless ``weights`` (a model's ``pose_blend`` entry) is usable."""
     a = np.asarray(weights.get("model", ()), dtype=np.float64)
-    bands = list(weights.get("bands_mm", ()))
+    bands = list(weights.get("bands_leg", ()))
     rows = len(bands) + 1
     if a.ndim not in (1, 2) or a.size == 0 or not np.isfinite(a).all():
         raise ValueError("pose_blend.model must be finite weights per frame")
     if (a.ndim == 1 and rows != 1) or (a.ndim == 2 and a.shape[0] != rows):
         raise ValueError(f"pose_blend.model needs {rows} rows of weights for {len(bands)} band edges")
     if np.any(np.diff(bands) <= 0):
-        raise ValueError("pose_blend.bands_mm must increase")
+        raise ValueError("pose_blend.bands_leg must increase")
     if "previous_cycle" in weights:
         b = np.asarray(weights["previous_cycle"], dtype=np.float64)
         if b.shape != a.shape or not np.isfinite(b).all():
             raise ValueError("pose_blend.previous_cycle must match pose_blend.model's shape")
     elif bands:
-        raise ValueError("pose_blend.bands_mm needs previous_cycle weights")
+        raise ValueError("pose_blend.bands_leg needs previous_cycle weights")
 
 
 def blend_pose(forecast: ArrayLike, history: ArrayLike, weights: dict, bones: ArrayLike,
@@ -91,8 +95,9 @@ def blend_pose(forecast: ArrayLike, history: ArrayLike, weights: dict, bones: Ar
 
     history (B, H, J, 3): the observed poses the forecast continues (same frame and units);
     weights: a model's ``pose_blend`` entry (``model``, optional ``previous_cycle`` and
-    ``bands_mm``); bones (B, J) or (J,): the lengths every output bone gets; cycle (B,)
-    frames: the gait cycle (needed for ``previous_cycle`` weights).
+    ``bands_leg``); bones (B, J) or (J,): the performer's bone lengths (every output bone
+    gets its length; the leg sets the periodicity's scale); cycle (B,) frames: the gait cycle
+    (needed for ``previous_cycle`` weights).
     """
     check_weights(weights)
     f = np.asarray(forecast, dtype=np.float64)
@@ -105,7 +110,7 @@ def blend_pose(forecast: ArrayLike, history: ArrayLike, weights: dict, bones: Ar
     if "previous_cycle" in weights:
         if cycle is None:
             raise ValueError("pose_blend.previous_cycle needs the gait cycle")
-        band = band_of(periodicity(h, cycle), weights.get("bands_mm", ()))
+        band = periodicity_band(h, cycle, bones, weights.get("bands_leg", ()))
         r = _per_frame(weights["previous_cycle"], t)
         pose = pose + r[band][:, :, None, None] * (rel(previous_cycle(h, cycle, t)) - last)
     else:

@@ -1,7 +1,7 @@
 """Fit the calibrated pose blend (``deftnet_addon/core/pose_blend.py``) on the validation part.
 
   python scripts/training/fit_pose_blend.py --data ../shared/data --model-dir DIR
-        --out MODELS.json [--report FIT.json] [--bands 20,40,80] [--stride 1]
+        --out MODELS.json [--report FIT.json] [--bands 0.02,0.04,0.08] [--stride 1]
 
 numpy + onnxruntime only. Each model of DIR (its ``pose_blend`` weights, if any, ignored)
 forecasts 25 frames from every window of the validation part's clips, original and re-timed
@@ -10,7 +10,8 @@ weights of the blend are the least-squares fit of the true root-relative pose, t
 of ``split.people`` and the other (style) clips weighing equally, with a small ridge towards
 the model alone (a = 1, b = 0) so that a band with few windows keeps the model's own
 forecast. DeFT-Net (the dual window, which has the gait cycle) gets a row of weights per
-periodicity band (``--bands``, mm); HistRep gets one row and no previous-cycle term.
+periodicity band (``--bands``: edges in leg lengths, 0.02 = 19 mm on the canonical body's
+971 mm legs); HistRep gets one row and no previous-cycle term.
 
 A model keeps its weights only if, on the validation part, the blended forecast lowers the
 mean error over the 25 frames of every group (each person, the styles), world and
@@ -51,8 +52,8 @@ def parse(argv=None):
     ap.add_argument("--model-dir", required=True)
     ap.add_argument("--out", required=True, help="models.json to write (never DIR's own)")
     ap.add_argument("--report", help="the fit's figures (JSON)")
-    ap.add_argument("--bands", default="20,40,80",
-                    help="periodicity band edges, mm, increasing (DeFT-Net's rows)")
+    ap.add_argument("--bands", default="0.02,0.04,0.08",
+                    help="periodicity band edges in leg lengths, increasing (DeFT-Net's rows)")
     ap.add_argument("--stride", type=_cli.positive_int, default=1)
     ap.add_argument("--threads", type=_cli.positive_int, default=2)
     args = ap.parse_args(argv)
@@ -129,7 +130,7 @@ def design(data, model, bands, cycle_term):
     z = rel(h[:, -1:])
     cols = [rel(data[model]) - z]
     if cycle_term:
-        band = pose_blend.band_of(pose_blend.periodicity(h, data["cycle"]), bands)
+        band = pose_blend.periodicity_band(h, data["cycle"], data[f"bones {model}"], bands)
         cols.append(rel(pose_blend.previous_cycle(h, data["cycle"], FRAMES)) - z)
     else:
         band = np.zeros(len(h), np.int64)
@@ -162,15 +163,39 @@ def weights_entry(W, bands, cycle_term):
     r = lambda x: [[round(float(v), 4) for v in row] for row in x]
     if not cycle_term:
         return {"model": r(W[:1, :, 0])[0]}
-    return {"bands_mm": bands, "model": r(W[:, :, 0]), "previous_cycle": r(W[:, :, 1])}
+    return {"bands_leg": bands, "model": r(W[:, :, 0]), "previous_cycle": r(W[:, :, 1])}
 
 
-def scores(data, model, forecast, sel):
+def scores(data, forecast, sel):
     """(mean world, mean root-relative, frame 1 world) over the windows ``sel``."""
     p, g = forecast[sel], data["gt"][sel]
     world = mpjpe_per_window(p, g)
     rel = mpjpe_per_window(p - p[:, :, :1], g - g[:, :, :1])
     return float(world.mean()), float(rel.mean()), float(world[:, 0].mean())
+
+
+def judge(data, model, forecast, cross, groups, variants):
+    """(rows, failed): each group's scores alone / blended / cross-fitted, and the rule's
+    failures (a mean that rises, a frame 1 that rises by more than the slack)."""
+    rows, failed = {}, []
+    for g in np.unique(groups):
+        for v in ("original", "retimed"):
+            sel = (groups == g) & (variants == v)
+            if not sel.any():
+                continue
+            before, after = scores(data, data[model], sel), scores(data, forecast, sel)
+            row = {"model_alone": [round(x, 2) for x in before],
+                   "blended": [round(x, 2) for x in after]}
+            side = "styles" if g == "styles" else "people"
+            if side in cross:
+                row["cross_fitted"] = [round(x, 2) for x in scores(data, cross[side], sel)]
+            rows[f"{g} {v}"] = row
+            if after[0] > before[0] or after[1] > before[1]:
+                failed.append(f"{g} {v}: mean {before[0]:.1f}/{before[1]:.1f} -> "
+                              f"{after[0]:.1f}/{after[1]:.1f} mm (world/root-relative)")
+            if after[2] > before[2] + FRAME1_SLACK_MM:
+                failed.append(f"{g} {v}: frame 1 {before[2]:.2f} -> {after[2]:.2f} mm")
+    return rows, failed
 
 
 def blended(data, model, entry):
@@ -193,7 +218,7 @@ def main(argv=None):
     data = collect(args, cfg, predictor, models)
     groups, variants = data["group"], data["variant"]
     out_cfg = copy.deepcopy({k: v for k, v in cfg.items() if k != "_dir"})
-    report = {"bands_mm": args.bands, "windows": {}, "models": {}}
+    report = {"bands_leg": args.bands, "windows": {}, "models": {}}
     for g in np.unique(groups):
         for v in ("original", "retimed"):
             report["windows"][f"{g} {v}"] = int(((groups == g) & (variants == v)).sum())
@@ -201,35 +226,16 @@ def main(argv=None):
         cycle_term = bool(cfg["models"][m].get("dual_window"))
         n_bands = len(args.bands) + 1 if cycle_term else 1
         band, cols, target = design(data, m, args.bands, cycle_term)
-        everything = np.ones(len(groups), dtype=bool)
-        entry = weights_entry(fit(band, cols, target, groups, everything, n_bands),
-                              args.bands, cycle_term)
-        forecast = blended(data, m, entry)
-        rows, failed = {}, []
+
+        def fitted(mask):
+            W = fit(band, cols, target, groups, mask, n_bands)
+            return weights_entry(W, args.bands, cycle_term)
+        entry = fitted(np.ones(len(groups), dtype=bool))
         people = groups != "styles"
-        cross = {}
-        for fit_on, score_on in ((people, ~people), (~people, people)):
-            if fit_on.any() and score_on.any():
-                e = weights_entry(fit(band, cols, target, groups, fit_on, n_bands),
-                                  args.bands, cycle_term)
-                cross[score_on.tobytes()] = blended(data, m, e)
-        for g in np.unique(groups):
-            for v in ("original", "retimed"):
-                sel = (groups == g) & (variants == v)
-                if not sel.any():
-                    continue
-                before, after = scores(data, m, data[m], sel), scores(data, m, forecast, sel)
-                row = {"model_alone": [round(x, 2) for x in before],
-                       "blended": [round(x, 2) for x in after]}
-                key = (people if g != "styles" else ~people).tobytes()
-                if key in cross:
-                    row["cross_fitted"] = [round(x, 2) for x in scores(data, m, cross[key], sel)]
-                rows[f"{g} {v}"] = row
-                if after[0] > before[0] or after[1] > before[1]:
-                    failed.append(f"{g} {v}: mean {before[0]:.1f}/{before[1]:.1f} -> "
-                                  f"{after[0]:.1f}/{after[1]:.1f} mm (world/root-relative)")
-                if after[2] > before[2] + FRAME1_SLACK_MM:
-                    failed.append(f"{g} {v}: frame 1 {before[2]:.2f} -> {after[2]:.2f} mm")
+        # cross-fitted: the weights of the other side (people <-> styles) on each side
+        cross = {side: blended(data, m, fitted(~mask)) for side, mask in
+                 (("people", people), ("styles", ~people)) if mask.any() and (~mask).any()}
+        rows, failed = judge(data, m, blended(data, m, entry), cross, groups, variants)
         kept = not failed
         report["models"][m] = {"kept": kept, "failed": failed, "weights": entry,
                                "scores (mean world, mean root-relative, frame 1 world)": rows}
@@ -251,10 +257,11 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
+    from deftnet_addon.core.errors import DeftNetError
     try:
         main()
         code = 0
-    except (OSError, ValueError) as exc:
+    except (DeftNetError, OSError, ValueError) as exc:     # bad data, files or models
         code = _cli.fail("fit_pose_blend.py", exc)
     except SystemExit as exc:
         if isinstance(exc.code, str):
