@@ -36,6 +36,14 @@ def fail(prog: str, err) -> int:
     return 1
 
 
+def stopped(exc: SystemExit) -> int:
+    """The exit status of a ``SystemExit`` raised inside a script's ``main`` (argparse's
+    usage status, or a one-line stop whose text is printed here: status 1)."""
+    if isinstance(exc.code, str):
+        print(exc.code, file=sys.stderr, flush=True)
+    return exc.code if isinstance(exc.code, int) else 1
+
+
 def leave(code: int) -> None:
     """Exit with ``code``. Under the bpy wheel (bpy imported into plain Python) the process
     leaves without interpreter teardown: the 4.2 wheel crashes at exit once an add-on (the

@@ -603,7 +603,5 @@ if __name__ == "__main__":
     except _cluster.Interrupted as exc:
         code = _cluster.interrupted("evaluate.py", exc)
     except SystemExit as exc:                 # usage (2) and the one-line stops above (text)
-        if isinstance(exc.code, str):
-            print(exc.code, file=sys.stderr)
-        code = exc.code if isinstance(exc.code, int) else 1
+        code = _cli.stopped(exc)
     _cli.leave(code)

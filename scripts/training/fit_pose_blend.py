@@ -46,8 +46,8 @@ FRAME1_SLACK_MM = 0.1
 
 
 def parse(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawTextHelpFormatter)
+    ap = _cli.Parser(description=__doc__.split("\n\n")[0],
+                     formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--data", required=True)
     ap.add_argument("--model-dir", required=True)
     ap.add_argument("--out", required=True, help="models.json to write (never DIR's own)")
@@ -263,8 +263,6 @@ if __name__ == "__main__":
         code = 0
     except (DeftNetError, OSError, ValueError) as exc:     # bad data, files or models
         code = _cli.fail("fit_pose_blend.py", exc)
-    except SystemExit as exc:
-        if isinstance(exc.code, str):
-            print(exc.code, file=sys.stderr)
-        code = exc.code if isinstance(exc.code, int) else 1
+    except SystemExit as exc:                 # usage (2) and the one-line stops (text)
+        code = _cli.stopped(exc)
     _cli.leave(code)
