@@ -127,8 +127,8 @@ def predictor():
 
 
 def test_shipped_predictor_blends_the_networks_rollout(predictor):
-    """The predictor's forecast is the blend of the network's own rollout, with the
-    performer's exact bones; without weights it is the network's rollout unchanged."""
+    """The predictor's forecast is the blend of the network's own rollout (``pose_blend``
+    False), with the performer's exact bones."""
     cfg = predictor.config["models"]["deftnet"]
     assert "pose_blend" in cfg                                  # the shipped DeFT-Net has one
     hist = features.world_to_yup_mm(walk(), up_axis=2, unit_to_mm=1000.0)[None, :120]
@@ -138,12 +138,9 @@ def test_shipped_predictor_blends_the_networks_rollout(predictor):
     h = hist[:, -need:]
     bones = body.bone_lengths(h)
     blended = predictor.rollout_yup("deftnet", h, 25, [shift])
-    weights = cfg.pop("pose_blend")
-    try:
-        alone = predictor.rollout_yup("deftnet", h, 25, [shift])
-    finally:
-        cfg["pose_blend"] = weights
-    expected = pose_blend.blend_pose(alone, h, weights, bones,
+    alone = predict.Predictor(threads=1, models=["deftnet"],
+                              pose_blend=False).rollout_yup("deftnet", h, 25, [shift])
+    expected = pose_blend.blend_pose(alone, h, cfg["pose_blend"], bones,
                                      config.shift_cycle(cfg, [shift]))
     assert np.abs(blended - expected).max() < 1e-6
     assert np.abs(blended - alone).max() > 1.0                  # the blend does move the pose
@@ -202,3 +199,22 @@ def test_fit_script_fits_scores_and_writes_a_models_json(tmp_path):
     with pytest.raises(SystemExit):
         fit.main(["--data", str(data), "--model-dir", config.load_config()["_dir"],
                   "--out", os.path.join(config.load_config()["_dir"], "models.json")])
+
+
+TEST_CLIP = os.path.join(MOCAP, "bandai_namco", "dataset-2_walk_youthful_003.bvh")
+
+
+@pytest.mark.skipif(not os.path.isfile(TEST_CLIP), reason="shared mocap not found")
+def test_evaluate_scores_the_blend_or_the_network_alone(tmp_path):
+    """evaluate.py scores the shipped forecast (blended) by default and the network alone
+    with --no-pose-blend, on the same windows, and its report says which."""
+    shutil.copy(TEST_CLIP, tmp_path / os.path.basename(TEST_CLIP))
+    evaluate = load_script("evaluate")
+    common = ["--data", str(tmp_path), "--all-files", "--threads", "1", "--stride", "4",
+              "--models", "histrep,deftnet"]
+    shipped, alone = evaluate.main(common), evaluate.main(common + ["--no-pose-blend"])
+    assert shipped["pose_blend"] is True and alone["pose_blend"] is False
+    assert shipped["windows"] == alone["windows"] > 0
+    assert shipped["mpjpe_mm"]["histrep"] == alone["mpjpe_mm"]["histrep"]      # no blend
+    d, n = np.array(shipped["mpjpe_mm"]["deftnet"]), np.array(alone["mpjpe_mm"]["deftnet"])
+    assert abs(d[0] - n[0]) < 0.2 and np.abs(d - n).max() > 0.5

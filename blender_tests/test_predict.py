@@ -78,18 +78,14 @@ def test_predict_shapes_info_and_continuity(predictor, clip_world):
 @needs_mocap
 def test_rollout_first_pass_is_the_ten_frame_prediction(predictor, clip_world):
     """The network's rollout (a model's pose blend, test_pose_blend_core, set aside)."""
+    network = predict.Predictor(threads=1, pose_blend=False)
     world, fps = clip_world
     yup = features.world_to_yup_mm(features.resample(world, fps, 25.0), 2, 1000.0)[None, :100]
     for model, shift in (("histrep", None), ("deftnet", 30)):
         bones = config.canonical_bones(predictor.config, model)
         x, frame = windows.model_inputs(yup, 50, shift, canonical_bones=bones)
         ten_yup = frame.model_to_yup(frame.denormalise(features.unflatten(predictor.run(model, x))))
-        weights = predictor.config["models"][model].pop("pose_blend", None)
-        try:
-            roll = predictor.rollout_yup(model, yup, 25, shift)
-        finally:
-            if weights is not None:
-                predictor.config["models"][model]["pose_blend"] = weights
+        roll = network.rollout_yup(model, yup, 25, shift)
         assert roll.shape == (1, 25, 19, 3)
         assert np.abs(roll[:, :10] - ten_yup).max() < 1e-3
 

@@ -19,6 +19,8 @@ the tables and the report say. Frame k = 40*k ms after the last observed pose. `
 evaluates motion re-timed on detected contacts (or on ``--anchors`` for h36m); ``--both``
 writes ``{"original": report, "retimed": report}``. BVH joints come from ``--mapping
 FILE.json`` (a rig mapping preset) when given, else from each file's skeleton structure.
+A model with a ``pose_blend`` in ``models.json`` is scored with it (the forecast the add-on
+shows); ``--no-pose-blend`` scores the networks alone (the report's ``pose_blend`` says which).
 
 By person: the report's ``groups`` score each group of files of ``models.json``
 ``split.groups`` on its own (each known person, CMU subjects; the held-out styles of the
@@ -131,6 +133,8 @@ def parse(argv=None):
                          "on, all 15 for canonical-joint models)")
     ap.add_argument("--subject", default="S5")
     ap.add_argument("--threads", type=_cli.positive_int, default=2)
+    ap.add_argument("--no-pose-blend", action="store_true",
+                    help="score the networks alone (a model's pose_blend of models.json unused)")
     ap.add_argument("--mapping", default=None, help="bvh: rig mapping preset (JSON)")
     ap.add_argument("--body", default=None, choices=sorted(BODY_VARIANTS),
                     help="bvh: score the clips retargeted to this body")
@@ -418,6 +422,7 @@ def run(args, cfg, predictor, retimed):
     w = len(next(iter(errs.values())))
     report = {"fps": cfg["fps"], "windows": int(w), "frames": list(range(1, frames + 1)),
               "mpjpe_mm": _curves(errs), "retimed": retimed, "protocol": protocol,
+              "pose_blend": not args.no_pose_blend,
               "skeleton": skeleton_of(cfg),
               "metric": METRIC_32 if paper32 else METRIC_19 + (
                   "; " + NOT_PAPER if args.format == "h36m" else ""),
@@ -545,7 +550,8 @@ def predictor_for(args):
     if not learned:
         return None
     from deftnet_addon.core.predict import Predictor
-    return Predictor(args.model_dir, threads=args.threads, models=learned)
+    return Predictor(args.model_dir, threads=args.threads, models=learned,
+                     pose_blend=not args.no_pose_blend)
 
 
 def main(argv=None):

@@ -77,10 +77,14 @@ class Prediction:
 
 
 class Predictor:
-    """onnxruntime sessions for the shipped models (created once, ``threads`` intra-op)."""
+    """onnxruntime sessions for the shipped models (created once, ``threads`` intra-op).
 
-    def __init__(self, model_dir=None, threads=1, models=None):
+    ``pose_blend`` False forecasts with the networks alone (a model's ``pose_blend``
+    weights are still checked, not applied)."""
+
+    def __init__(self, model_dir=None, threads=1, models=None, pose_blend=True):
         self.config = load_config(model_dir)
+        self.pose_blend = bool(pose_blend)
         self.model_dir = self.config["_dir"]
         self.fps = float(self.config["fps"])
         self.n_input = int(self.config["input_frames"])
@@ -167,7 +171,7 @@ class Predictor:
             ext = np.concatenate((ext, inv), axis=1)
             produced += self.n_output
         out = ext[:, ext.shape[1] - produced:][:, :frames]
-        weights = self.config["models"][model].get("pose_blend")
+        weights = self.config["models"][model].get("pose_blend") if self.pose_blend else None
         if weights is None or self.skeleton != CANONICAL_SKELETON:
             return out
         history = ext[:, :ext.shape[1] - produced]

@@ -212,9 +212,8 @@ def main(argv=None):
                          "skeleton; the pose blend is for the canonical-joint models")
     from deftnet_addon.core.predict import Predictor
     models = [m for m in ("histrep", "deftnet") if m in cfg["models"]]
-    predictor = Predictor(args.model_dir, threads=args.threads, models=models)
-    for m in models:
-        predictor.config["models"][m].pop("pose_blend", None)      # forecasts of the model alone
+    predictor = Predictor(args.model_dir, threads=args.threads, models=models,
+                          pose_blend=False)                       # the networks' own forecasts
     data = collect(args, cfg, predictor, models)
     groups, variants = data["group"], data["variant"]
     out_cfg = copy.deepcopy({k: v for k, v in cfg.items() if k != "_dir"})
