@@ -218,3 +218,39 @@ def test_evaluate_scores_the_blend_or_the_network_alone(tmp_path):
     assert shipped["mpjpe_mm"]["histrep"] == alone["mpjpe_mm"]["histrep"]      # no blend
     d, n = np.array(shipped["mpjpe_mm"]["deftnet"]), np.array(alone["mpjpe_mm"]["deftnet"])
     assert abs(d[0] - n[0]) < 0.2 and np.abs(d - n).max() > 0.5
+
+
+@pytest.mark.skipif(not all(os.path.isfile(p) for p in VALIDATION_CLIPS),
+                    reason="shared mocap not found")
+def test_fit_script_never_writes_over_its_inputs(tmp_path):
+    """--out or --report naming the model directory's models.json or a model file, or the
+    two naming one file, stop in one line before any work, and every input is unchanged."""
+    models = tmp_path / "models"
+    models.mkdir()
+    src = config.load_config()["_dir"]
+    for name in os.listdir(src):
+        if name.endswith(".onnx") or name == "models.json":
+            shutil.copy(os.path.join(src, name), models / name)
+    data = tmp_path / "data"
+    data.mkdir()
+    shutil.copy(VALIDATION_CLIPS[1], data / os.path.basename(VALIDATION_CLIPS[1]))
+    before = {p.name: p.read_bytes() for p in models.iterdir()}
+    fit = load_script("training/fit_pose_blend")
+    common = ["--data", str(data), "--model-dir", str(models), "--stride", "8"]
+    for extra in (["--out", str(tmp_path / "new.json"), "--report", str(models / "models.json")],
+                  ["--out", str(models / "deftnet.onnx")],
+                  ["--out", str(tmp_path / "same.json"), "--report", str(tmp_path / "same.json")]):
+        with pytest.raises(SystemExit) as exc:
+            fit.main(common + extra)
+        assert exc.value.code != 0 and "\n" not in str(exc.value.code)
+    assert {p.name: p.read_bytes() for p in models.iterdir()} == before
+    assert not (tmp_path / "new.json").exists() and not (tmp_path / "same.json").exists()
+
+
+def test_a_models_json_without_its_constants_is_refused_in_one_line(tmp_path):
+    (tmp_path / "models.json").write_text(json.dumps({"models": {}, "windows": 3}))
+    with pytest.raises(config.ModelConfigError, match="lacks fps, joints, input_frames"):
+        config.load_config(str(tmp_path))
+    (tmp_path / "models.json").write_text("[1, 2]")
+    with pytest.raises(config.ModelConfigError, match="has no models"):
+        config.load_config(str(tmp_path))

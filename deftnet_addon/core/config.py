@@ -10,6 +10,8 @@ from .errors import DeftNetError
 MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
 CONFIG_NAME = "models.json"
 CANONICAL_SKELETON = "canonical19"
+REQUIRED_KEYS = ("fps", "joints", "input_frames", "output_frames")
+"""Constants every ``models.json`` holds besides ``models`` (the predictor reads them)."""
 
 
 class ModelConfigError(DeftNetError, ValueError):
@@ -26,6 +28,11 @@ def load_config(model_dir: str | None = None) -> dict[str, Any]:
         raise ModelConfigError(f"model configuration not found: {path}") from None
     except (OSError, ValueError) as exc:
         raise ModelConfigError(f"model configuration {path} is unreadable: {exc}") from None
+    if not isinstance(cfg, dict) or not isinstance(cfg.get("models"), dict):
+        raise ModelConfigError(f"model configuration {path} has no models")
+    missing = [k for k in REQUIRED_KEYS if k not in cfg]
+    if missing:
+        raise ModelConfigError(f"model configuration {path} lacks {', '.join(missing)}")
     cfg["_dir"] = os.path.dirname(os.path.abspath(path))
     return cfg
 

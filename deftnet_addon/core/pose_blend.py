@@ -70,6 +70,14 @@ def _per_frame(rows, frames):
     return np.concatenate((w, np.repeat(w[:, -1:], frames - w.shape[1], axis=1)), axis=1)
 
 
+def prepared(weights: dict) -> dict:
+    """``weights`` (a model's ``pose_blend`` entry) checked (:func:`check_weights`), its
+    numbers as arrays: what a predictor keeps, so no forecast converts them again."""
+    check_weights(weights)
+    return {k: (np.asarray(v, dtype=np.float64) if k in ("model", "previous_cycle", "bands_leg")
+                else v) for k, v in weights.items()}
+
+
 def check_weights(weights: dict) -> None:
     """Raise ValueError unless ``weights`` (a model's ``pose_blend`` entry) is usable."""
     a = np.asarray(weights.get("model", ()), dtype=np.float64)

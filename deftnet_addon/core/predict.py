@@ -22,7 +22,7 @@ from .config import (CANONICAL_SKELETON, canonical_bones, history_shift, load_co
                      shift_cycle, skeleton_of)
 from .features import resample, world_to_yup_mm, yup_mm_to_world
 from .period import estimate_period, period_from_contacts
-from .pose_blend import blend_pose, check_weights
+from .pose_blend import blend_pose, prepared
 from .skeleton import CANONICAL_JOINTS
 from .windows import HistoryError, model_inputs, required_history
 from .errors import DeftNetError
@@ -100,6 +100,7 @@ class Predictor:
         self.ort_version = ort.__version__
         self.threads = int(threads)
         self.sessions = {}
+        self.blends = {}                 # model -> its pose_blend weights, as arrays
         for name in (models or self.config["models"].keys()):
             if name not in self.config["models"]:
                 raise PredictError(f"unknown model {name!r}; known: "
@@ -107,7 +108,7 @@ class Predictor:
             self.sessions[name] = self._session(ort, name)
             if "pose_blend" in self.config["models"][name]:
                 try:
-                    check_weights(self.config["models"][name]["pose_blend"])
+                    self.blends[name] = prepared(self.config["models"][name]["pose_blend"])
                 except ValueError as exc:
                     raise PredictError(f"models.json, {name}: {exc}") from None
 
@@ -171,13 +172,13 @@ class Predictor:
             ext = np.concatenate((ext, inv), axis=1)
             produced += self.n_output
         out = ext[:, ext.shape[1] - produced:][:, :frames]
-        weights = self.config["models"][model].get("pose_blend") if self.pose_blend else None
+        weights = self.blends.get(model) if self.pose_blend else None
         if weights is None or self.skeleton != CANONICAL_SKELETON:
             return out
         history = ext[:, :ext.shape[1] - produced]
         lengths = body.bone_lengths(history) if bones is None else bones
-        return blend_pose(out, history, weights, lengths,
-                          None if shifts is None else shift_cycle(self.config["models"][model], shifts))
+        cycle = None if shifts is None else shift_cycle(self.config["models"][model], shifts)
+        return blend_pose(out, history, weights, lengths, cycle)
 
     # ---- high level: world positions at any fps ----------------------------------------
     def _require_canonical(self):

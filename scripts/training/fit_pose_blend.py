@@ -63,9 +63,20 @@ def parse(argv=None):
         ap.error(f"--bands must be numbers, got {args.bands!r}")
     if any(b <= 0 for b in args.bands) or np.any(np.diff(args.bands) <= 0):
         ap.error("--bands must be positive and increasing")
-    if _cli.same_file(args.out, os.path.join(args.model_dir, "models.json")):
-        ap.error("--out must not be the model directory's own models.json")
+    if args.report and _cli.same_file(args.out, args.report):
+        ap.error("--out and --report must be two files")
     return args
+
+
+def refuse_overwriting_inputs(args, cfg):
+    """Stop (one line) when --out or --report names the model directory's models.json or a
+    model file: the inputs are never written."""
+    inputs = [os.path.join(cfg["_dir"], "models.json")] + [
+        os.path.join(cfg["_dir"], m["file"]) for m in cfg["models"].values() if "file" in m]
+    for flag, path in (("--out", args.out), ("--report", args.report)):
+        if path and any(_cli.same_file(path, p) for p in inputs):
+            raise SystemExit(f"error: {flag} {path} is one of the model directory's own files; "
+                             "write the fitted models.json elsewhere")
 
 
 def group_of(name, split):
@@ -207,6 +218,7 @@ def blended(data, model, entry):
 def main(argv=None):
     args = parse(argv)
     cfg = load_config(args.model_dir)
+    refuse_overwriting_inputs(args, cfg)
     if skeleton_of(cfg) != CANONICAL_SKELETON:
         raise SystemExit(f"error: the models in {args.model_dir} are for the {skeleton_of(cfg)} "
                          "skeleton; the pose blend is for the canonical-joint models")
