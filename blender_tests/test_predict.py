@@ -134,6 +134,42 @@ def test_history_too_short_says_how_many_frames(predictor):
         predictor.predict(np.zeros((60, 19, 3)), 25.0, "deftnet", period=30)
 
 
+def test_dual_window_offset_sets_the_history_and_refuses_too_short_cycles(tmp_path):
+    """A DeFT-Net whose second window ends T frames after one cycle back (offset -10, the
+    previous_cycle base) needs 50 + cycle - 10 frames, and no cycle of 10 frames or fewer."""
+    with open(os.path.join(config.MODELS_DIR, "models.json"), encoding="utf-8") as fh:
+        cfg = json.load(fh)
+    cfg["models"]["deftnet"]["offset"] = -10
+    (tmp_path / "models.json").write_text(json.dumps(cfg), encoding="utf-8")
+    os.symlink(os.path.join(config.MODELS_DIR, "deftnet.onnx"), tmp_path / "deftnet.onnx")
+    p = predict.Predictor(str(tmp_path), models=["deftnet"])
+    assert p.frames_needed("deftnet", 30) == 70
+    with pytest.raises(windows.HistoryError, match=r"needs 70 frames at 25 fps"):
+        p.predict(np.zeros((60, 19, 3)), 25.0, "deftnet", period=30)
+    with pytest.raises(predict.PredictError, match=r"cycle of 10.0 frames is too short.*11"):
+        p.shift_for("deftnet", 10)
+    assert p.shift_for("deftnet", 11) == 1
+
+
+def test_evaluate_windows_do_not_depend_on_the_dual_window_offset():
+    """Every release is scored on the windows of 50 frames + one cycle + 5 of history: a
+    DeFT-Net with a shorter offset gets its own shift on the same windows, one with a longer
+    offset longer windows, and a cycle too short for the offset leaves the clip out."""
+    evaluate = load_script("evaluate")
+    cfg = config.load_config()
+    models = ("histrep", "deftnet")
+    assert evaluate.shifts_for(models, cfg, 30.2) == (85, 35)
+    assert evaluate.shifts_for(("histrep",), cfg, 30.2) == (50, None)
+    short = dict(cfg, models=dict(cfg["models"], deftnet=dict(cfg["models"]["deftnet"],
+                                                              offset=-10)))
+    assert evaluate.shifts_for(models, short, 30.2) == (85, 20)
+    assert evaluate.shifts_for(models, short, 10.0) == (None, None)
+    long = dict(cfg, models=dict(cfg["models"], deftnet=dict(cfg["models"]["deftnet"],
+                                                             offset=12)))
+    assert evaluate.shifts_for(models, long, 30.2) == (92, 42)
+    assert evaluate.shifts_for(models, cfg, float("nan")) == (None, None)
+
+
 def test_nan_input_is_reported(predictor):
     hist = np.random.default_rng(0).normal(size=(60, 19, 3))
     hist[5, 3, 1] = np.nan

@@ -289,14 +289,24 @@ def h36m_test_clips(args, cfg, retimed):
 
 
 # ---------------------------------------------------------------- evaluation
+WINDOW_OFFSET = 5
+"""With DeFT-Net among the models every window holds input_frames + one gait cycle + this
+many frames of history (the paper's dual window, offset 5), or more when the model needs
+more: every release is scored on the same windows, whatever its own offset."""
+
+
 def shifts_for(models, cfg, period):
+    """(history frames of a clip's windows, DeFT-Net's shift); (None, None) when DeFT-Net
+    cannot forecast the clip (no gait period, or a cycle too short for its offset)."""
     need = cfg["input_frames"]
     shift = None
     if "deftnet" in models:
         if not np.isfinite(period):
             return None, None
         shift = history_shift(cfg["models"]["deftnet"], period)
-        need += shift
+        if shift < 1:
+            return None, None
+        need += max(shift, int(round(period)) + WINDOW_OFFSET)
     return need, shift
 
 
@@ -310,7 +320,8 @@ def predict_all(models, predictor, hist, shift, frames, n_input):
         out["constant_velocity"] = last + steps * (hist[:, -1:] - hist[:, -2:-1])
     for name in ("histrep", "deftnet"):
         if name in models:
-            h = hist[:, -n_input:] if name == "histrep" else hist
+            # each model gets the history the add-on would give it (DeFT-Net: 50 + shift)
+            h = hist[:, -n_input:] if name == "histrep" else hist[:, -(n_input + max(shift)):]
             parts = [predictor.rollout_yup(name, h[i:i + 512], frames,
                                            shift[i:i + 512] if name == "deftnet" else None)
                      for i in range(0, len(h), 512)]

@@ -139,7 +139,12 @@ class Predictor:
             return None
         if period is None or not np.isfinite(period) or period <= 0:
             raise PredictError(f"{model} needs a gait period")
-        return history_shift(mcfg, period)
+        shift = history_shift(mcfg, period)
+        if shift < 1:
+            raise PredictError(f"{model}: a gait cycle of {float(period):.1f} frames is too "
+                               f"short (its second window needs {1 - int(mcfg.get('offset', 0))}"
+                               " frames or more)")
+        return shift
 
     def frames_needed(self, model, period=None):
         """History frames at the model rate ``model`` needs."""

@@ -165,6 +165,8 @@ def clip_windows(clip, n_input, n_output, kernel, model_cfg, stride=1, extra_fut
     if dual and not np.isfinite(clip.period):
         return None
     shift = history_shift(model_cfg, clip.period) if dual else None
+    if shift is not None and shift < 1:                 # a cycle shorter than the offset
+        return None
     need = n_input + (shift or 0)
     fut = n_output + extra_future
     ends = mocap.window_ends(len(clip.positions), need, fut, stride)

@@ -159,7 +159,13 @@ class AttModel(nn.Module):
     pose is carried at settles, by the same halving, from the last frame's hips velocity to
     the hips' mean velocity over the last :data:`HIPS_MEAN_FRAMES` observed frames: frame 1
     is still constant velocity, but the swing of the hips' speed within a step is not
-    carried forward). Canonical-joint layout: the hips are the first joint of each window.
+    carried forward), or ``"previous_cycle"`` (dual window only, with W2 one gait cycle
+    minus T frames behind W1, so that W2's last T + 1 frames are the previous cycle's poses
+    from one cycle before W1's last frame: the mean-hips-velocity base with each joint's
+    motion relative to the hips replaced, from frame 2 on, by the previous cycle's, turned
+    by the heading change over the cycle: frame k is mixed (1 - 0.5^(k-1)) of the replay, so
+    frame 1 is still constant velocity). Canonical-joint layout: the hips are the first joint
+    of each window.
 
     ``second_window_nodes``: for a dual-window model, how many graph nodes the second window
     (the last half of the channels) gets: None gives each of its channels a node of its own
@@ -169,7 +175,8 @@ class AttModel(nn.Module):
     """
 
     FUTURE_PADS = ("last", "velocity", "hips_velocity", "decaying_velocity",
-                   "mean_hips_velocity")
+                   "mean_hips_velocity", "previous_cycle")
+    HEADING_JOINTS = (11, 15, 5, 8)                  # hip_l, hip_r, shoulder_l, shoulder_r
     LIMB_DAMPING = 0.5
     HIPS_MEAN_FRAMES = 25
 
@@ -179,6 +186,8 @@ class AttModel(nn.Module):
         super().__init__()
         if future_pad not in self.FUTURE_PADS:
             raise ValueError(f"future_pad must be one of {self.FUTURE_PADS}, got {future_pad!r}")
+        if future_pad == "previous_cycle" and in_features % 114:
+            raise ValueError("future_pad 'previous_cycle' needs a dual-window model")
         self.future_pad = future_pad
         assert kernel_size == 10, "the conv encoders see exactly 10 frames (6 + 5 - 1)"
         self.D, self.N, self.T, self.M, self.K = in_features, input_n, output_n, kernel_size, dct_n
@@ -212,7 +221,8 @@ class AttModel(nn.Module):
         self.register_buffer("pad_steps", torch.tensor(steps).reshape(-1, 1),
                              persistent=False)                      # (L, 1)
         d = self.LIMB_DAMPING
-        first = 0 if future_pad in ("decaying_velocity", "mean_hips_velocity") else 1
+        first = 0 if future_pad in ("decaying_velocity", "mean_hips_velocity",
+                                    "previous_cycle") else 1
         damped = [0.0] * kernel_size + [sum(d ** j for j in range(first, first + i))
                                         for i in range(1, output_n + 1)]
         self.register_buffer("pad_damped", torch.tensor(damped).reshape(-1, 1),
@@ -220,6 +230,9 @@ class AttModel(nn.Module):
         window = 57 if in_features % 57 == 0 else in_features      # the hips of each window
         hips = [c - c % window + c % 3 for c in range(in_features)]
         self.register_buffer("pad_hips", torch.tensor(hips, dtype=torch.long), persistent=False)
+        replay = [0.0] * kernel_size + [1.0 - 0.5 ** (i - 1) for i in range(1, output_n + 1)]
+        self.register_buffer("pad_replay", torch.tensor(replay).reshape(-1, 1),
+                             persistent=False)                      # (L, 1)
         self.vn = vn
 
     def forward(self, src):
@@ -240,13 +253,15 @@ class AttModel(nn.Module):
             if self.future_pad == "velocity":
                 pad = pad + self.pad_steps * v
             else:
-                if self.future_pad == "mean_hips_velocity":
+                if self.future_pad in ("mean_hips_velocity", "previous_cycle"):
                     span = self.HIPS_MEAN_FRAMES
                     mean = (src[:, n - 1:n] - src[:, n - 1 - span:n - span]) / span
                     v_hips = torch.index_select(mean, 2, self.pad_hips)
                 else:
                     v_hips = torch.index_select(v, 2, self.pad_hips)
                 pad = pad + self.pad_steps * v_hips + self.pad_damped * (v - v_hips)
+                if self.future_pad == "previous_cycle":
+                    pad = self._previous_cycle(src, pad)
         pad_dct = torch.matmul(self.dct, pad).transpose(1, 2)           # (B, D, K)
         feats = torch.cat((pad_dct, u), dim=2)                          # (B, D, 2K)
         if self.w2_proj is not None:                                    # (B, D/2 + r, 2K)
@@ -255,6 +270,31 @@ class AttModel(nn.Module):
                               dim=1)
         g = self.gcn(feats)[:, :, :k]                                   # (B, nodes, K)
         return torch.matmul(self.idct, g.transpose(1, 2))               # (B, L, nodes)
+
+
+    def _previous_cycle(self, src, pad):
+        """``pad`` (B, L, D) with W1's future motion relative to the hips mixed with the
+        previous cycle's (W2's last T + 1 frames), turned from that cycle's heading to W1's
+        last pose's (+Z: the model frame); see the class doc."""
+        b, n, t, half = src.shape[0], self.N, self.T, self.D // 2
+        prev = src[:, n - 1 - t:, half:].reshape(b, t + 1, half // 3, 3)
+        rel = prev - prev[:, :, :1]
+        disp = rel[:, 1:] - rel[:, :1]                                  # (B, T, J, 3)
+        hl, hr, sl, sr = self.HEADING_JOINTS
+        p0 = prev[:, 0]
+        across = p0[:, hl] - p0[:, hr] + p0[:, sl] - p0[:, sr]          # (B, 3)
+        fx, fz = -across[:, 2], across[:, 0]
+        norm = torch.sqrt(fx * fx + fz * fz) + 1e-6
+        c, s = (fz / norm).reshape(b, 1, 1), (fx / norm).reshape(b, 1, 1)
+        x, y, z = disp[..., 0], disp[..., 1], disp[..., 2]
+        turned = torch.stack((c * x - s * z, y, s * x + c * z), dim=-1).reshape(b, t, half)
+        last = src[:, n - 1:n, :half]
+        hips = torch.index_select(pad[:, self.M:, :half], 2, self.pad_hips[:half])
+        replay = hips + (last - torch.index_select(last, 2, self.pad_hips[:half])) + turned
+        future = pad[:, self.M:, :half]
+        mixed = future + self.pad_replay[self.M:] * (replay - future)
+        return torch.cat((torch.cat((pad[:, :self.M, :half], mixed), dim=1), pad[:, :, half:]),
+                         dim=2)
 
 
 class FutureHead(nn.Module):

@@ -102,7 +102,10 @@ def parse(argv=None):
                          "hips' velocity with the limbs' own velocity damped from the first "
                          "frame (hips_velocity) or from the second (decaying_velocity), or "
                          "the latter settling on the hips' mean velocity of the last second "
-                         "(mean_hips_velocity); see models.AttModel (default: the --init "
+                         "(mean_hips_velocity), or, for DeFT-Net, that base with the limbs "
+                         "replaying the previous gait cycle (previous_cycle: the second window "
+                         "then ends 10 frames after one cycle back); see models.AttModel "
+                         "(default: the --init "
                          "checkpoint's, else velocity)")
     ap.add_argument("--body", choices=("canonical", "performer"), default="canonical",
                     help="bvh: move every window onto the canonical body of models.json "
@@ -273,6 +276,15 @@ def run_training(args, hp, group):
     bones = cfg["body"]["canonical_bone_mm"] if canonical else None
     mcfg["body_invariant"] = canonical
     variant = args.variant or ("retimed" if args.model == "deftnet" else "original")
+    init = load_checkpoint(args.init) if args.init else None
+    hp["future_pad"] = (args.future_pad or (init or {}).get("hp", {}).get("future_pad")
+                        or "velocity")
+    mcfg["future_pad"] = hp["future_pad"]
+    if hp["future_pad"] == "previous_cycle":          # W2's last T frames: the last cycle's
+        if not mcfg.get("dual_window"):
+            raise SystemExit(f"error: --future-pad previous_cycle needs a dual-window model, "
+                             f"not {args.model}")
+        mcfg["offset"] = -cfg["output_frames"]
     joints = len(cfg["joints"])
     t0 = time.time()
 
@@ -300,10 +312,6 @@ def run_training(args, hp, group):
         f"{len(val_clips)} validation clips, {len(val['inputs'])} windows "
         f"({time.time() - t0:.1f} s)", flush=True)
     d_in = train["inputs"].shape[-1]
-    init = load_checkpoint(args.init) if args.init else None
-    hp["future_pad"] = (args.future_pad or (init or {}).get("hp", {}).get("future_pad")
-                        or "velocity")
-    mcfg["future_pad"] = hp["future_pad"]
     init_nodes = (init or {}).get("hp", {}).get("second_window_nodes")
     hp["second_window_nodes"] = (init_nodes if args.second_window_nodes is None
                                  else args.second_window_nodes)
