@@ -167,7 +167,9 @@ def second_window_refusals(data, out):
              (["--model", "deftnet", "--init", os.path.join(out, "deftnet.pt"),
                "--second-window-nodes", "8"],
               "has a second-window branch of 57 nodes, not 8: continue it without "
-              "--second-window-nodes"))
+              "--second-window-nodes"),
+             (["--model", "histrep", "--future-pad", "previous_cycle"],
+              "error: --future-pad previous_cycle needs a dual-window model, not histrep"))
     for i, (args, said) in enumerate(cases):
         dest = os.path.join(out, f"refused_{i}")
         try:
@@ -178,7 +180,8 @@ def second_window_refusals(data, out):
         else:
             raise AssertionError(f"{args} trained")
         assert not os.path.isdir(dest) or not os.listdir(dest), os.listdir(dest)
-    return f"{len(cases)} impossible second-window sizes refused in one line, nothing written"
+    return (f"{len(cases)} impossible second-window sizes and pads refused in one line, "
+            "nothing written")
 
 
 def velocity_pad_base():
@@ -384,6 +387,32 @@ def mirror_and_body_augmentation(data):
             f"speeds {', '.join(f'{v:.2f}' for v in speeds)}")
 
 
+def previous_cycle_training(data, out):
+    """DeFT-Net on the previous_cycle base, widened from the HistRep checkpoint: its
+    models.json has the offset that base needs (-10), the export matches PyTorch, and the
+    add-on's predictor forecasts from 50 + cycle - 10 frames of history."""
+    from deftnet_addon.core.bvh import read_bvh
+    from deftnet_addon.core.features import canonical_positions
+    from deftnet_addon.core.predict import Predictor
+    folder = os.path.join(out, "previous_cycle")
+    s = train.main(["--model", "deftnet", "--data", data, "--out", folder,
+                    "--train-files", TRAIN, "--val-files", VAL, "--future-pad", "previous_cycle",
+                    "--init", os.path.join(out, "histrep.pt")] + TINY)
+    assert s["onnx_parity_max_abs_mm"] < 1e-3, s
+    with open(os.path.join(folder, "models.json"), encoding="utf-8") as fh:
+        entry = json.load(fh)["models"]["deftnet"]
+    assert entry["future_pad"] == "previous_cycle" and entry["offset"] == -10, entry
+    pred = Predictor(folder, threads=1, models=["deftnet"])
+    pos = canonical_positions(read_bvh(os.path.join(data, VAL)))
+    p = pred.predict(pos, 30.0, "deftnet", up_axis=1, unit_to_mm=10.0)
+    assert p.positions.shape == (25, 19, 3) and np.isfinite(p.positions).all()
+    assert p.info["shift"] == int(round(p.info["period"])) - 10, p.info
+    need = pred.frames_needed("deftnet", p.info["period"])
+    assert need == 50 + p.info["shift"], (need, p.info)
+    return (f"previous_cycle DeFT-Net trains (offset -10, parity "
+            f"{s['onnx_parity_max_abs_mm']:.1e} mm) and forecasts from {need} frames")
+
+
 def predictor_runs(data, out):
     from deftnet_addon.core.bvh import read_bvh
     from deftnet_addon.core.features import canonical_positions
@@ -577,6 +606,8 @@ def run_checks(args):
                                  lambda: predictor_runs(args.data, out)))
             results.append(check("DeFT-Net widened from a HistRep checkpoint",
                                  lambda: widened_start(args.data, out)))
+            results.append(check("previous_cycle training",
+                                 lambda: previous_cycle_training(args.data, out)))
             results.append(check("second-window size refusals",
                                  lambda: second_window_refusals(args.data, out)))
             results.append(check("rollout training",
