@@ -164,8 +164,9 @@ class AttModel(nn.Module):
     from one cycle before W1's last frame: the mean-hips-velocity base with each joint's
     motion relative to the hips replaced, from frame 2 on, by the previous cycle's, turned
     by the heading change over the cycle: frame k is mixed (1 - 0.5^(k-1)) of the replay, so
-    frame 1 is still constant velocity). Canonical-joint layout: the hips are the first joint
-    of each window.
+    frame 1 is still constant velocity), or ``"previous_cycle_hips"`` (the same with the hips
+    trajectory mixed in the same way with the previous cycle's, turned likewise).
+    Canonical-joint layout: the hips are the first joint of each window.
 
     ``second_window_nodes``: for a dual-window model, how many graph nodes the second window
     (the last half of the channels) gets: None gives each of its channels a node of its own
@@ -175,7 +176,8 @@ class AttModel(nn.Module):
     """
 
     FUTURE_PADS = ("last", "velocity", "hips_velocity", "decaying_velocity",
-                   "mean_hips_velocity", "previous_cycle")
+                   "mean_hips_velocity", "previous_cycle", "previous_cycle_hips")
+    REPLAY_PADS = ("previous_cycle", "previous_cycle_hips")
     HEADING_JOINTS = (11, 15, 5, 8)                  # hip_l, hip_r, shoulder_l, shoulder_r
     LIMB_DAMPING = 0.5
     HIPS_MEAN_FRAMES = 25
@@ -186,8 +188,8 @@ class AttModel(nn.Module):
         super().__init__()
         if future_pad not in self.FUTURE_PADS:
             raise ValueError(f"future_pad must be one of {self.FUTURE_PADS}, got {future_pad!r}")
-        if future_pad == "previous_cycle" and in_features % 114:
-            raise ValueError("future_pad 'previous_cycle' needs a dual-window model")
+        if future_pad in self.REPLAY_PADS and in_features % 114:
+            raise ValueError(f"future_pad {future_pad!r} needs a dual-window model")
         self.future_pad = future_pad
         assert kernel_size == 10, "the conv encoders see exactly 10 frames (6 + 5 - 1)"
         self.D, self.N, self.T, self.M, self.K = in_features, input_n, output_n, kernel_size, dct_n
@@ -222,7 +224,7 @@ class AttModel(nn.Module):
                              persistent=False)                      # (L, 1)
         d = self.LIMB_DAMPING
         first = 0 if future_pad in ("decaying_velocity", "mean_hips_velocity",
-                                    "previous_cycle") else 1
+                                    *self.REPLAY_PADS) else 1
         damped = [0.0] * kernel_size + [sum(d ** j for j in range(first, first + i))
                                         for i in range(1, output_n + 1)]
         self.register_buffer("pad_damped", torch.tensor(damped).reshape(-1, 1),
@@ -253,14 +255,14 @@ class AttModel(nn.Module):
             if self.future_pad == "velocity":
                 pad = pad + self.pad_steps * v
             else:
-                if self.future_pad in ("mean_hips_velocity", "previous_cycle"):
+                if self.future_pad in ("mean_hips_velocity", *self.REPLAY_PADS):
                     span = self.HIPS_MEAN_FRAMES
                     mean = (src[:, n - 1:n] - src[:, n - 1 - span:n - span]) / span
                     v_hips = torch.index_select(mean, 2, self.pad_hips)
                 else:
                     v_hips = torch.index_select(v, 2, self.pad_hips)
                 pad = pad + self.pad_steps * v_hips + self.pad_damped * (v - v_hips)
-                if self.future_pad == "previous_cycle":
+                if self.future_pad in self.REPLAY_PADS:
                     pad = self._previous_cycle(src, pad)
         pad_dct = torch.matmul(self.dct, pad).transpose(1, 2)           # (B, D, K)
         feats = torch.cat((pad_dct, u), dim=2)                          # (B, D, 2K)
@@ -278,7 +280,8 @@ class AttModel(nn.Module):
         last pose's (+Z: the model frame); see the class doc."""
         b, n, t, half = src.shape[0], self.N, self.T, self.D // 2
         prev = src[:, n - 1 - t:, half:].reshape(b, t + 1, half // 3, 3)
-        rel = prev - prev[:, :, :1]
+        hips_too = self.future_pad == "previous_cycle_hips"
+        rel = prev if hips_too else prev - prev[:, :, :1]
         disp = rel[:, 1:] - rel[:, :1]                                  # (B, T, J, 3)
         hl, hr, sl, sr = self.HEADING_JOINTS
         p0 = prev[:, 0]
@@ -289,8 +292,11 @@ class AttModel(nn.Module):
         x, y, z = disp[..., 0], disp[..., 1], disp[..., 2]
         turned = torch.stack((c * x - s * z, y, s * x + c * z), dim=-1).reshape(b, t, half)
         last = src[:, n - 1:n, :half]
-        hips = torch.index_select(pad[:, self.M:, :half], 2, self.pad_hips[:half])
-        replay = hips + (last - torch.index_select(last, 2, self.pad_hips[:half])) + turned
+        if hips_too:                                  # the hips' path turned as well
+            replay = last + turned
+        else:
+            hips = torch.index_select(pad[:, self.M:, :half], 2, self.pad_hips[:half])
+            replay = hips + (last - torch.index_select(last, 2, self.pad_hips[:half])) + turned
         future = pad[:, self.M:, :half]
         mixed = future + self.pad_replay[self.M:] * (replay - future)
         return torch.cat((torch.cat((pad[:, :self.M, :half], mixed), dim=1), pad[:, :, half:]),

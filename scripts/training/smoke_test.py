@@ -221,50 +221,54 @@ def velocity_pad_base():
     assert worst < 1e-2, worst
     cycle = previous_cycle_base()
     return (f"velocity pads: a zero correction is the pad's base to {worst:.1e} mm; "
-            f"previous_cycle to {cycle:.1e} mm")
+            f"previous_cycle (with and without the hips) to {cycle:.1e} mm")
 
 
 def previous_cycle_base():
     """``previous_cycle``: with a zero correction frame k is the mean-hips-velocity base mixed
     (1 - 0.5^(k-1)) with the previous cycle's motion about the hips (W2's last 11 frames)
-    turned by the heading change over the cycle; a single-window model refuses the pad. The
-    worst difference (mm) from that formula, written here with angles."""
+    turned by the heading change over the cycle; ``previous_cycle_hips`` mixes in the
+    cycle's hips path too; a single-window model refuses both. The worst difference (mm)
+    from that formula, written here with angles."""
     import torch
     from models import AttModel
-    model = AttModel(114, d_model=32, num_stage=1, future_pad="previous_cycle")
-    with torch.no_grad():
-        model.gcn.gc7.weight.zero_()
-        model.gcn.gc7.bias.zero_()
-    model.eval()
+    worst = 0.0
     x = torch.randn(3, 50, 114, dtype=torch.float32) * 300.0
-    with torch.no_grad():
-        y = model(x)[:, 10:, :57].numpy().astype(np.float64).reshape(3, 10, 19, 3)
     w = x.numpy().astype(np.float64).reshape(3, 50, 2, 19, 3)
     w1, prev = w[:, :, 0], w[:, 39:, 1]                          # prev: the cycle's 11 frames
     last, v = w1[:, -1], w1[:, -1] - w1[:, -2]
     mean = (w1[:, -1, 0] - w1[:, -26, 0]) / 25.0
     across = prev[:, 0, 11] - prev[:, 0, 15] + prev[:, 0, 5] - prev[:, 0, 8]
     yaw = np.arctan2(-across[:, 2], across[:, 0])               # the cycle's heading from +Z
-    worst = 0.0
-    for k in range(1, 11):
-        base = (last + k * mean[:, None]
-                + sum(0.5 ** j for j in range(k)) * (v - mean[:, None]))
-        d = (prev[:, k] - prev[:, k, :1]) - (prev[:, 0] - prev[:, 0, :1])
-        turned = np.empty_like(d)
-        for i, a in enumerate(-yaw):                              # about +Y by -yaw
-            rot = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0],
-                            [-np.sin(a), 0.0, np.cos(a)]])
-            turned[i] = d[i] @ rot.T
-        replay = base[:, :1] + (last - last[:, :1]) + turned
-        want = base + (1.0 - 0.5 ** (k - 1)) * (replay - base)
-        worst = max(worst, float(np.abs(y[:, k - 1] - want).max()))
+    for pad in ("previous_cycle", "previous_cycle_hips"):
+        model = AttModel(114, d_model=32, num_stage=1, future_pad=pad)
+        with torch.no_grad():
+            model.gcn.gc7.weight.zero_()
+            model.gcn.gc7.bias.zero_()
+        model.eval()
+        with torch.no_grad():
+            y = model(x)[:, 10:, :57].numpy().astype(np.float64).reshape(3, 10, 19, 3)
+        hips_too = pad == "previous_cycle_hips"
+        for k in range(1, 11):
+            base = (last + k * mean[:, None]
+                    + sum(0.5 ** j for j in range(k)) * (v - mean[:, None]))
+            d = ((prev[:, k] - prev[:, 0]) if hips_too else
+                 (prev[:, k] - prev[:, k, :1]) - (prev[:, 0] - prev[:, 0, :1]))
+            turned = np.empty_like(d)
+            for i, a in enumerate(-yaw):                          # about +Y by -yaw
+                rot = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0],
+                                [-np.sin(a), 0.0, np.cos(a)]])
+                turned[i] = d[i] @ rot.T
+            replay = (last if hips_too else base[:, :1] + (last - last[:, :1])) + turned
+            want = base + (1.0 - 0.5 ** (k - 1)) * (replay - base)
+            worst = max(worst, float(np.abs(y[:, k - 1] - want).max()))
+        try:
+            AttModel(57, d_model=32, num_stage=1, future_pad=pad)
+        except ValueError as exc:
+            assert "dual-window" in str(exc), exc
+        else:
+            raise AssertionError(f"a single-window model took the {pad} pad")
     assert worst < 1e-2, worst
-    try:
-        AttModel(57, d_model=32, num_stage=1, future_pad="previous_cycle")
-    except ValueError as exc:
-        assert "dual-window" in str(exc), exc
-    else:
-        raise AssertionError("a single-window model took the previous_cycle pad")
     return worst
 
 

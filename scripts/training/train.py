@@ -280,10 +280,10 @@ def run_training(args, hp, group):
     hp["future_pad"] = (args.future_pad or (init or {}).get("hp", {}).get("future_pad")
                         or "velocity")
     mcfg["future_pad"] = hp["future_pad"]
-    if hp["future_pad"] == "previous_cycle":          # W2's last T frames: the last cycle's
+    if hp["future_pad"] in AttModel.REPLAY_PADS:     # W2's last T frames: the last cycle's
         if not mcfg.get("dual_window"):
-            raise SystemExit(f"error: --future-pad previous_cycle needs a dual-window model, "
-                             f"not {args.model}")
+            raise SystemExit(f"error: --future-pad {hp['future_pad']} needs a dual-window "
+                             f"model, not {args.model}")
         mcfg["offset"] = -cfg["output_frames"]
     joints = len(cfg["joints"])
     t0 = time.time()
