@@ -165,7 +165,12 @@ class AttModel(nn.Module):
     motion relative to the hips replaced, from frame 2 on, by the previous cycle's, turned
     by the heading change over the cycle: frame k is mixed (1 - 0.5^(k-1)) of the replay, so
     frame 1 is still constant velocity), or ``"previous_cycle_hips"`` (the same with the hips
-    trajectory mixed in the same way with the previous cycle's, turned likewise).
+    trajectory mixed in the same way with the previous cycle's, turned likewise), or
+    ``"gated_cycle"`` (``previous_cycle_hips`` with the replay's share scaled by a gate of
+    the motion's periodicity: the mean root-relative distance of W1's last 10 poses from the
+    poses one cycle before them, over the last pose's leg length, gives 1 up to
+    :data:`GATE_LEG` [0] and 0 from [1] on, linearly between; aperiodic motion keeps the
+    mean-hips-velocity base).
     Canonical-joint layout: the hips are the first joint of each window.
 
     ``second_window_nodes``: for a dual-window model, how many graph nodes the second window
@@ -176,8 +181,10 @@ class AttModel(nn.Module):
     """
 
     FUTURE_PADS = ("last", "velocity", "hips_velocity", "decaying_velocity",
-                   "mean_hips_velocity", "previous_cycle", "previous_cycle_hips")
-    REPLAY_PADS = ("previous_cycle", "previous_cycle_hips")
+                   "mean_hips_velocity", "previous_cycle", "previous_cycle_hips", "gated_cycle")
+    REPLAY_PADS = ("previous_cycle", "previous_cycle_hips", "gated_cycle")
+    GATE_LEG = (0.04, 0.08)                         # the pose blend's periodicity bands
+    LEG_BONES = ((0, 11), (11, 12), (12, 13), (0, 15), (15, 16), (16, 17))
     HEADING_JOINTS = (11, 15, 5, 8)                  # hip_l, hip_r, shoulder_l, shoulder_r
     LIMB_DAMPING = 0.5
     HIPS_MEAN_FRAMES = 25
@@ -280,7 +287,7 @@ class AttModel(nn.Module):
         last pose's (+Z: the model frame); see the class doc."""
         b, n, t, half = src.shape[0], self.N, self.T, self.D // 2
         prev = src[:, n - 1 - t:, half:].reshape(b, t + 1, half // 3, 3)
-        hips_too = self.future_pad == "previous_cycle_hips"
+        hips_too = self.future_pad in ("previous_cycle_hips", "gated_cycle")
         rel = prev if hips_too else prev - prev[:, :, :1]
         disp = rel[:, 1:] - rel[:, :1]                                  # (B, T, J, 3)
         hl, hr, sl, sr = self.HEADING_JOINTS
@@ -298,9 +305,29 @@ class AttModel(nn.Module):
             hips = torch.index_select(pad[:, self.M:, :half], 2, self.pad_hips[:half])
             replay = hips + (last - torch.index_select(last, 2, self.pad_hips[:half])) + turned
         future = pad[:, self.M:, :half]
-        mixed = future + self.pad_replay[self.M:] * (replay - future)
+        share = self.pad_replay[self.M:]
+        if self.future_pad == "gated_cycle":
+            share = share * self._periodic_gate(src)
+        mixed = future + share * (replay - future)
         return torch.cat((torch.cat((pad[:, :self.M, :half], mixed), dim=1), pad[:, :, half:]),
                          dim=2)
+
+
+    def _periodic_gate(self, src):
+        """(B, 1, 1) in [0, 1]: 1 for motion whose last 10 poses repeat the previous cycle's
+        (W2 frames N-T-10 .. N-T-1) to within GATE_LEG[0] leg lengths about the hips, 0 beyond
+        GATE_LEG[1]."""
+        b, n, t, half = src.shape[0], self.N, self.T, self.D // 2
+        now = src[:, n - 10:, :half].reshape(b, 10, half // 3, 3)
+        before = src[:, n - t - 10:n - t, half:].reshape(b, 10, half // 3, 3)
+        d = (now - now[:, :, :1]) - (before - before[:, :, :1])
+        score = torch.sqrt((d * d).sum(-1) + 1e-12).mean(dim=(1, 2))          # (B,) mm
+        last = now[:, -1]
+        leg = sum(torch.sqrt(((last[:, j] - last[:, i]) ** 2).sum(-1) + 1e-12)
+                  for i, j in self.LEG_BONES) / 2.0
+        lo, hi = self.GATE_LEG
+        gate = torch.clamp((hi - score / leg) / (hi - lo), 0.0, 1.0)
+        return gate.reshape(b, 1, 1)
 
 
 class FutureHead(nn.Module):

@@ -221,14 +221,16 @@ def velocity_pad_base():
     assert worst < 1e-2, worst
     cycle = previous_cycle_base()
     return (f"velocity pads: a zero correction is the pad's base to {worst:.1e} mm; "
-            f"previous_cycle (with and without the hips) to {cycle:.1e} mm")
+            f"previous_cycle (with and without the hips, gated) to {cycle:.1e} mm")
 
 
 def previous_cycle_base():
     """``previous_cycle``: with a zero correction frame k is the mean-hips-velocity base mixed
     (1 - 0.5^(k-1)) with the previous cycle's motion about the hips (W2's last 11 frames)
     turned by the heading change over the cycle; ``previous_cycle_hips`` mixes in the
-    cycle's hips path too; a single-window model refuses both. The worst difference (mm)
+    cycle's hips path too; a single-window model refuses both. ``gated_cycle`` is the
+    mean-hips-velocity base on random (aperiodic) motion and ``previous_cycle_hips`` where
+    the last 10 poses repeat the cycle before. The worst difference (mm)
     from that formula, written here with angles."""
     import torch
     from models import AttModel
@@ -268,6 +270,19 @@ def previous_cycle_base():
             assert "dual-window" in str(exc), exc
         else:
             raise AssertionError(f"a single-window model took the {pad} pad")
+    gated = AttModel(114, d_model=32, num_stage=1, future_pad="gated_cycle")
+    periodic = x.clone()
+    periodic[:, 30:40, 57:] = periodic[:, 40:50, :57]              # the last cycle repeated
+    for pad, inputs in (("mean_hips_velocity", x), ("previous_cycle_hips", periodic)):
+        other = AttModel(114, d_model=32, num_stage=1, future_pad=pad)
+        for net in (gated, other):
+            with torch.no_grad():
+                net.gcn.gc7.weight.zero_()
+                net.gcn.gc7.bias.zero_()
+            net.eval()
+        with torch.no_grad():
+            diff = float((gated(inputs)[:, 10:, :57] - other(inputs)[:, 10:, :57]).abs().max())
+        worst = max(worst, diff)
     assert worst < 1e-2, worst
     return worst
 
