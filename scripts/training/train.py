@@ -103,8 +103,10 @@ def parse(argv=None):
                          "frame (hips_velocity) or from the second (decaying_velocity), or "
                          "the latter settling on the hips' mean velocity of the last second "
                          "(mean_hips_velocity), or, for DeFT-Net, that base with the limbs "
-                         "replaying the previous gait cycle (previous_cycle: the second window "
-                         "then ends 10 frames after one cycle back); see models.AttModel "
+                         "replaying the previous gait cycle (previous_cycle; with the hips path "
+                         "too: previous_cycle_hips; that, gated by how periodic the motion is: "
+                         "gated_cycle; the second window then ends 10 frames after one cycle "
+                         "back); see models.AttModel "
                          "(default: the --init "
                          "checkpoint's, else velocity)")
     ap.add_argument("--body", choices=("canonical", "performer"), default="canonical",
