@@ -91,7 +91,9 @@ def test_cluster_report_equals_serial_report(cluster, tmp_path):
     clustered = json.loads((tmp_path / "r.json").read_text())["results"]
     assert [e["input"] for e in clustered] == [e["input"] for e in serial]
     for s, r in zip(serial, clustered):
-        assert r["host"] == socket.gethostname() and r["seconds"] > 0
+        # a file refused at its header can take under the 1 ms the report resolves
+        assert r["host"] == socket.gethostname()
+        assert r["seconds"] > 0 if r["ok"] else r["seconds"] >= 0, r
         stripped = {k: v for k, v in r.items() if k not in PER_TASK}
         if stripped["output"]:                      # the same file name, in the other folder
             stripped["output"] = stripped["output"].replace(str(tmp_path / "ray"),
