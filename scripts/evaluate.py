@@ -52,7 +52,8 @@ import _repo  # noqa: E402
 from deftnet_addon.core import (body, h36m, h36m_clips, h36m_layout, mocap,  # noqa: E402
                                 output_files)
 from deftnet_addon.core.anchors import read_anchors               # noqa: E402
-from deftnet_addon.core.config import history_shift, load_config, skeleton_of  # noqa: E402
+from deftnet_addon.core.config import (CycleTooShortError, history_shift, load_config,  # noqa: E402
+                                       skeleton_of)
 from deftnet_addon.core.metrics import mpjpe32_per_window, mpjpe_per_window  # noqa: E402
 from deftnet_addon.core.rig_presets import fit_preset, load_preset  # noqa: E402
 from deftnet_addon.core.skeleton import CANONICAL_JOINTS            # noqa: E402
@@ -303,8 +304,9 @@ def shifts_for(models, cfg, period):
     if "deftnet" in models:
         if not np.isfinite(period):
             return None, None
-        shift = history_shift(cfg["models"]["deftnet"], period)
-        if shift < 1:
+        try:
+            shift = history_shift(cfg["models"]["deftnet"], period)
+        except CycleTooShortError:
             return None, None
         need += max(shift, int(round(period)) + WINDOW_OFFSET)
     return need, shift
@@ -321,7 +323,7 @@ def predict_all(models, predictor, hist, shift, frames, n_input):
     for name in ("histrep", "deftnet"):
         if name in models:
             # each model gets the history the add-on would give it (DeFT-Net: 50 + shift)
-            h = hist[:, -n_input:] if name == "histrep" else hist[:, -(n_input + max(shift)):]
+            h = hist[:, -n_input:] if name == "histrep" else hist[:, -(n_input + int(np.max(shift))):]
             parts = [predictor.rollout_yup(name, h[i:i + 512], frames,
                                            shift[i:i + 512] if name == "deftnet" else None)
                      for i in range(0, len(h), 512)]

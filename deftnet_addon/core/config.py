@@ -37,9 +37,19 @@ def load_config(model_dir: str | None = None) -> dict[str, Any]:
     return cfg
 
 
+class CycleTooShortError(DeftNetError, ValueError):
+    """A gait cycle too short for a dual-window model's offset (its shift would be < 1)."""
+
+
 def history_shift(model_cfg: dict[str, Any], period: float) -> int:
-    """Frames between a pose and its dual-window partner: round(cycles * period) + offset."""
-    return int(round(model_cfg.get("period_cycles", 1) * float(period))) + int(model_cfg.get("offset", 0))
+    """Frames between a pose and its dual-window partner: round(cycles * period) + offset;
+    :class:`CycleTooShortError` when that is below 1 (a negative offset, a short cycle)."""
+    offset = int(model_cfg.get("offset", 0))
+    shift = int(round(model_cfg.get("period_cycles", 1) * float(period))) + offset
+    if shift < 1:
+        raise CycleTooShortError(f"a gait cycle of {float(period):.1f} frames is too short "
+                                 f"(its second window needs {1 - offset} frames or more)")
+    return shift
 
 
 def shift_cycle(model_cfg: dict[str, Any], shift: Any) -> np.ndarray:

@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import body, h36m_layout
-from .config import (CANONICAL_SKELETON, canonical_bones, history_shift, load_config,
-                     shift_cycle, skeleton_of)
+from .config import (CANONICAL_SKELETON, CycleTooShortError, canonical_bones,
+                     history_shift, load_config, shift_cycle, skeleton_of)
 from .features import resample, world_to_yup_mm, yup_mm_to_world
 from .period import estimate_period, period_from_contacts
 from .pose_blend import blend_pose, prepared
@@ -139,12 +139,10 @@ class Predictor:
             return None
         if period is None or not np.isfinite(period) or period <= 0:
             raise PredictError(f"{model} needs a gait period")
-        shift = history_shift(mcfg, period)
-        if shift < 1:
-            raise PredictError(f"{model}: a gait cycle of {float(period):.1f} frames is too "
-                               f"short (its second window needs {1 - int(mcfg.get('offset', 0))}"
-                               " frames or more)")
-        return shift
+        try:
+            return history_shift(mcfg, period)
+        except CycleTooShortError as exc:
+            raise PredictError(f"{model}: {exc}") from None
 
     def frames_needed(self, model, period=None):
         """History frames at the model rate ``model`` needs."""

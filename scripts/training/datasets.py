@@ -22,7 +22,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from _repo import ROOT                                         # noqa: E402  (deftnet_addon importable)
 
 from deftnet_addon.core import h36m, h36m_clips, h36m_layout, mocap  # noqa: E402
-from deftnet_addon.core.config import CANONICAL_SKELETON, history_shift, skeleton_of  # noqa: E402
+from deftnet_addon.core.config import (CANONICAL_SKELETON, CycleTooShortError,  # noqa: E402
+                                       history_shift, skeleton_of)
 from deftnet_addon.core.features import resample                # noqa: E402
 from deftnet_addon.core.skeleton import CANONICAL_JOINTS, LEFT_RIGHT_SWAP  # noqa: E402
 from deftnet_addon.core.windows import model_inputs            # noqa: E402
@@ -164,8 +165,9 @@ def clip_windows(clip, n_input, n_output, kernel, model_cfg, stride=1, extra_fut
     dual = model_cfg.get("dual_window", False)
     if dual and not np.isfinite(clip.period):
         return None
-    shift = history_shift(model_cfg, clip.period) if dual else None
-    if shift is not None and shift < 1:                 # a cycle shorter than the offset
+    try:
+        shift = history_shift(model_cfg, clip.period) if dual else None
+    except CycleTooShortError:                          # a cycle shorter than the offset
         return None
     need = n_input + (shift or 0)
     fut = n_output + extra_future

@@ -13,7 +13,9 @@ from torch import nn
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import _repo  # noqa: E402,F401  (deftnet_addon importable)
+from deftnet_addon.core.body import LEG_JOINTS  # noqa: E402
 from deftnet_addon.core.dct import dct_matrix  # noqa: E402
+from deftnet_addon.core.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS  # noqa: E402
 
 
 class GraphConv(nn.Module):
@@ -184,8 +186,9 @@ class AttModel(nn.Module):
                    "mean_hips_velocity", "previous_cycle", "previous_cycle_hips", "gated_cycle")
     REPLAY_PADS = ("previous_cycle", "previous_cycle_hips", "gated_cycle")
     GATE_LEG = (0.04, 0.08)                         # the pose blend's periodicity bands
-    LEG_BONES = ((0, 11), (11, 12), (12, 13), (0, 15), (15, 16), (16, 17))
-    HEADING_JOINTS = (11, 15, 5, 8)                  # hip_l, hip_r, shoulder_l, shoulder_r
+    LEG_BONES = tuple((CANONICAL_PARENTS[j], j) for j in LEG_JOINTS)     # (parent, joint)
+    HEADING_JOINTS = tuple(CANONICAL_JOINTS.index(n) for n in
+                           ("hip_l", "hip_r", "shoulder_l", "shoulder_r"))   # features.py's
     LIMB_DAMPING = 0.5
     HIPS_MEAN_FRAMES = 25
 
@@ -195,8 +198,9 @@ class AttModel(nn.Module):
         super().__init__()
         if future_pad not in self.FUTURE_PADS:
             raise ValueError(f"future_pad must be one of {self.FUTURE_PADS}, got {future_pad!r}")
-        if future_pad in self.REPLAY_PADS and in_features % 114:
-            raise ValueError(f"future_pad {future_pad!r} needs a dual-window model")
+        if future_pad in self.REPLAY_PADS and in_features != 6 * len(CANONICAL_JOINTS):
+            raise ValueError(f"future_pad {future_pad!r} needs a dual-window model of the "
+                             f"{len(CANONICAL_JOINTS)} canonical joints")
         self.future_pad = future_pad
         assert kernel_size == 10, "the conv encoders see exactly 10 frames (6 + 5 - 1)"
         self.D, self.N, self.T, self.M, self.K = in_features, input_n, output_n, kernel_size, dct_n
