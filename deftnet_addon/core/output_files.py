@@ -68,14 +68,19 @@ def commit(temporary: str, final: str) -> None:
 
 
 def write_text(path: str, text: str) -> None:
-    """Write ``text`` to ``path`` atomically: a temporary beside it, read back, renamed."""
+    """Write ``text`` to ``path`` atomically as UTF-8 (see :func:`write_bytes`)."""
+    write_bytes(path, text.encode("utf-8"))
+
+
+def write_bytes(path: str, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically: a temporary beside it, read back, renamed."""
     remove_stale(path)
     temporary = temporary_path(path)
     try:
-        with open(temporary, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        with open(temporary, encoding="utf-8") as fh:
-            complete = fh.read() == text
+        with open(temporary, "wb") as fh:
+            fh.write(data)
+        with open(temporary, "rb") as fh:
+            complete = fh.read() == data
     except OSError as exc:
         discard(temporary)
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
