@@ -6,7 +6,8 @@ person for CMU, by style for Bandai-Namco: its performers are not recorded). Hum
 come from :mod:`deftnet_addon.core.h36m_clips` in the paper's 22 joints, split by subject
 (method.md A.6, C.3). Windows are built by :func:`deftnet_addon.core.windows.model_inputs`,
 the function the add-on's predictor uses, on the canonical body for body-invariant models.
-:func:`augmented_clips` adds the copies real users' data needs (tempo, joint placement);
+:func:`augmented_clips` adds the copies real users' data needs (tempo, joint placement,
+optionally turning);
 mirroring is done per batch by :class:`Mirror` in train.py.
 """
 import copy
@@ -106,12 +107,13 @@ TEMPO_RANGE = (0.75, 1.25)          # speed factors of the tempo-warped copies
 PLACEMENT_RANGE = 0.15              # spine/neck/hips joints slid by up to this share of a bone
 
 
-def augmented_clips(clips, copies, rng):
+def augmented_clips(clips, copies, rng, turn_rate=0.0):
     """``copies`` new clips per canonical-joint clip: each plays at a random speed in
     :data:`TEMPO_RANGE` (resampled, period scaled) and places the spine, neck and hips joints
     elsewhere along their chains, as other rigs do (one placement per copy: a rig is fixed).
-    Bone lengths, overall size and heading need no copies: the body-invariant model space
-    and the model frame remove them exactly."""
+    ``turn_rate`` > 0 (degrees per second) also turns each copy at a random constant rate up
+    to that (:func:`turning`). Bone lengths, overall size and a fixed heading need no copies:
+    the body-invariant model space and the model frame remove them exactly."""
     out = []
     for clip in clips:
         for k in range(copies):
@@ -124,10 +126,28 @@ def augmented_clips(clips, copies, rng):
             pos[:, _J["spine"]] = spine + d_spine * (chest - hips)
             pos[:, _J["neck"]] = neck + d_neck * (head - chest)
             pos[:, _J["hips"]] = hips + d_hips * (spine - hips)
+            if turn_rate > 0:
+                pos = turning(pos, np.radians(rng.uniform(-turn_rate, turn_rate)) / 25.0)
             out.append(dataclasses.replace(
                 clip, name=f"{clip.name}#aug{k}", positions=pos, period=clip.period / speed,
                 contacts=clip.contacts / speed))
     return out
+
+
+def turning(positions, per_frame):
+    """Y-up positions (F, J, 3) of a performer who turns by ``per_frame`` radians more each
+    frame: frame t's pose about the hips and its hips step are turned about +Y by t times
+    that, so a straight walk becomes an arc of constant curvature (the feet slide by the
+    turn's speed at their distance from the hips)."""
+    p = np.asarray(positions, dtype=np.float64)
+    angle = per_frame * np.arange(len(p))
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    turn = lambda v: np.stack((c * v[..., 0] + s * v[..., 2], v[..., 1],
+                               -s * v[..., 0] + c * v[..., 2]), axis=-1)
+    hips = p[:, _J["hips"]]
+    step = np.diff(hips, axis=0, prepend=hips[:1])
+    path = hips[0] + np.cumsum(turn(step[:, None])[:, 0], axis=0)
+    return path[:, None] + turn(p - hips[:, None])
 
 
 class Mirror:

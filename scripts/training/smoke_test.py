@@ -402,8 +402,26 @@ def mirror_and_body_augmentation(data):
     assert all(0.74 < v < 1.27 for v in speeds) and len(set(np.round(speeds, 3))) == 3, speeds
     spine = [float(np.abs(c.positions[0, 1] - clip.positions[0, 1]).max()) for c in copies]
     assert all(v > 0.01 for v in spine), spine               # the spine joint moved
+    # turning: an arc of the same steps and bones; the heading gains the rate times the time
+    from deftnet_addon.core import body
+    from deftnet_addon.core.features import heading_rotation
+    rate = np.radians(40.0) / 25.0
+    turned = datasets.turning(clip.positions, rate)
+    bones_kept = float(np.abs(body.bone_lengths(turned) - body.bone_lengths(clip.positions)).max())
+    step = lambda p: np.linalg.norm(np.diff(p[:, 0], axis=0), axis=-1)
+    steps_kept = float(np.abs(step(turned) - step(clip.positions)).max())
+    yaw = lambda p: np.unwrap(np.arctan2(-heading_rotation(p)[:, 0, 2],    # R_y(-yaw)'s row 0
+                                         heading_rotation(p)[:, 0, 0]))
+    gained = (yaw(turned) - yaw(clip.positions)) - (yaw(turned) - yaw(clip.positions))[0]
+    turn_err = float(np.degrees(np.abs(gained - rate * np.arange(len(turned))).max()))
+    assert bones_kept < 1e-6 and steps_kept < 1e-6 and turn_err < 1e-6, (bones_kept, steps_kept,
+                                                                          turn_err)
+    copies = datasets.augmented_clips([clip], 2, np.random.default_rng(0), turn_rate=60.0)
+    turns = [abs(float(np.degrees((yaw(c.positions) - yaw(c.positions)[0])[-1]))) for c in copies]
+    assert all(t > 1.0 for t in turns), turns
     return (f"mirrored batches = windows of the mirrored clip ({worst:.1e} mm); augmented "
-            f"speeds {', '.join(f'{v:.2f}' for v in speeds)}")
+            f"speeds {', '.join(f'{v:.2f}' for v in speeds)}; turned copies "
+            f"{', '.join(f'{t:.0f}' for t in turns)} deg, heading exact to {turn_err:.0e} deg")
 
 
 def previous_cycle_training(data, out):

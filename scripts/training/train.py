@@ -114,6 +114,9 @@ def parse(argv=None):
                          "(body-invariant model) or keep the performer's own bones")
     ap.add_argument("--augment", type=int, default=1,
                     help="bvh: tempo-warped, re-rigged copies per training clip")
+    ap.add_argument("--turn-rate", type=float, default=0.0,
+                    help="bvh: degrees per second, the most the augmented copies turn (each "
+                         "at a random constant rate up to it; 0: they keep their heading)")
     ap.add_argument("--mirror", action=argparse.BooleanOptionalAction, default=True,
                     help="mirror a random half of every batch left/right")
     ap.add_argument("--weight-decay", type=float, default=0.0, help="AdamW weight decay")
@@ -138,7 +141,10 @@ def parse(argv=None):
                          "DIR/models.json")
     ap.add_argument("--cache", default=None,
                     help="bvh: folder that keeps the read (and re-timed) clips between runs")
-    return ap.parse_args(argv)
+    args = ap.parse_args(argv)
+    if not args.turn_rate >= 0 or not np.isfinite(args.turn_rate):
+        ap.error(f"--turn-rate must be 0 or more degrees per second, got {args.turn_rate:g}")
+    return args
 
 
 def seed_all(seed):
@@ -301,7 +307,7 @@ def run_training(args, hp, group):
                              f"{args.format}; that part of the split: {cfg['split'][part]})")
     if args.format == "bvh" and args.augment > 0:
         train_clips = train_clips + datasets.augmented_clips(
-            train_clips, args.augment, np.random.default_rng(args.seed + 1))
+            train_clips, args.augment, np.random.default_rng(args.seed + 1), args.turn_rate)
     extra = frames - cfg["output_frames"]
     train = datasets.build_windows(train_clips, cfg, mcfg, stride=1, extra_future=extra,
                                    canonical_bones=bones)
@@ -460,6 +466,7 @@ def run_training(args, hp, group):
                    "threads": args.threads, "onnx_parity_max_abs_mm": diff,
                    "init": args.init, "start_epoch": args.start_epoch,
                    "augment_copies": args.augment if args.format == "bvh" else 0,
+                   "turn_rate_deg_s": args.turn_rate if args.format == "bvh" else 0.0,
                    "mirror": bool(mirror), "weight_decay": args.weight_decay,
                    "second_window_nodes": hp["second_window_nodes"],
                    "horizon_weights": args.horizon_weights, "rollout_frames": frames,
