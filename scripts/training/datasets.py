@@ -10,6 +10,7 @@ the function the add-on's predictor uses, on the canonical body for body-invaria
 optionally turning);
 mirroring is done per batch by :class:`Mirror` in train.py.
 """
+import ast
 import copy
 import dataclasses
 import hashlib
@@ -36,7 +37,8 @@ def load_clips(data_dir, split, part, retimed, files=None, model_fps=25.0, log=p
 
     cache: a folder that keeps each file's clip between runs (reading, contact detection
     and re-timing take about 0.3 s a file), keyed by the file's path, size and time, the
-    rate, the variant and the times of the add-on's core modules that made it.
+    rate, the variant and the source of the add-on's core modules that make a clip
+    (:func:`clip_sources`).
     """
     rels = files if files is not None else [r for r in mocap.list_bvh(data_dir)
                                             if mocap.split_of(r, split) == part]
@@ -66,10 +68,30 @@ def load_clips(data_dir, split, part, retimed, files=None, model_fps=25.0, log=p
     return clips
 
 
-def _code_stamp():
+def clip_sources():
+    """{module name: source bytes} of ``core.mocap`` and of every core module it imports,
+    directly or not: the code that makes a clip."""
     core = os.path.dirname(os.path.abspath(mocap.__file__))
-    return [(f, os.path.getmtime(os.path.join(core, f))) for f in sorted(os.listdir(core))
-            if f.endswith(".py")]
+    sources, todo = {}, ["mocap"]
+    while todo:
+        name = todo.pop()
+        path = os.path.join(core, f"{name}.py")
+        if name in sources or not os.path.isfile(path):
+            continue
+        with open(path, "rb") as fh:
+            sources[name] = fh.read()
+        for node in ast.walk(ast.parse(sources[name])):
+            if isinstance(node, ast.ImportFrom) and node.level == 1:
+                todo += [node.module.split(".")[0]] if node.module else [a.name for a in node.names]
+    return sources
+
+
+def _code_stamp():
+    """SHA-1 of :func:`clip_sources`: editing any other module keeps the cache."""
+    digest = hashlib.sha1()
+    for name, source in sorted(clip_sources().items()):
+        digest.update(name.encode() + b"\0" + source + b"\0")
+    return digest.hexdigest()
 
 
 def _cache_path(cache, path, retimed, model_fps, stamp):

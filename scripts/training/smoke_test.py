@@ -287,6 +287,18 @@ def previous_cycle_base():
     return worst
 
 
+def clip_cache_key():
+    """The clip cache is keyed by the source of the modules that make a clip, not the others."""
+    import datasets
+    made_by = set(datasets.clip_sources())
+    assert {"mocap", "bvh", "retime", "contacts", "rig_mapping", "features"} <= made_by, made_by
+    assert not made_by & {"predict", "pose_blend", "forecast", "windows", "config"}, made_by
+    here = os.path.abspath(__file__)
+    keys = {datasets._cache_path("c", here, False, 25.0, stamp) for stamp in ("a", "b")}
+    assert len(keys) == 2 and datasets._code_stamp() == datasets._code_stamp()
+    return f"keyed by {len(made_by)} clip-making modules: {', '.join(sorted(made_by))}"
+
+
 def horizon_weighting():
     """``--horizon-weights early``: 1 on the reconstructed frames, 1/sqrt(frame) of mean 1 on
     the future ones; the weighted loss is the plain one scaled frame by frame. ``taper``: 1
@@ -619,7 +631,8 @@ def run_checks(args):
     """Run every check that the data found allows; the exit status (0: all passed)."""
     results = [check("untrusted checkpoint", untrusted_checkpoint_refused),
                check("velocity pad", velocity_pad_base),
-               check("horizon weights", horizon_weighting)]
+               check("horizon weights", horizon_weighting),
+               check("clip cache key", clip_cache_key)]
     if os.path.isfile(args.skeleton):
         results.append(check("--format h36m training/evaluation",
                              lambda: h36m_checks(args.skeleton)))
