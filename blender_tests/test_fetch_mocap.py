@@ -47,7 +47,7 @@ def test_captures_copied_byte_identical_and_walking_cut_frame_exact(tmp_path, mo
     assert fetch.sha256(walk) in (out / "bvhtools" / "SOURCES.md").read_text()
     source = bvh.read_bvh(str(copy))
     cuts = sorted((out / "bvhtools_walking").glob("bvhtools_walk_1_*.bvh"))
-    stretches = fetch.walking_stretches(walk.decode().replace("\r\n", "\n"), str(copy))
+    stretches = fetch.walking_stretches(str(copy))
     assert cuts and len(cuts) == len(stretches)
     for path, (first, end) in zip(cuts, stretches):
         assert path.name == f"bvhtools_walk_1_{first:05d}.bvh"
@@ -66,7 +66,7 @@ def test_standing_still_is_no_walking(tmp_path):
     still = f"{head}MOTION\nFrames: 300\n{lines[1]}\n" + "\n".join([lines[2]] * 300) + "\n"
     path = tmp_path / "still.bvh"
     path.write_text(still)
-    assert fetch.walking_stretches(still, str(path)) == []
+    assert fetch.walking_stretches(str(path)) == []
 
 
 def test_wrong_archive_refused_in_one_line_and_nothing_written(tmp_path):

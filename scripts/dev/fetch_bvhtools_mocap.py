@@ -108,9 +108,9 @@ def captures_of(sdist: str) -> dict[str, bytes]:
     return out
 
 
-def walking_stretches(text: str, path: str) -> list[tuple[int, int]]:
-    """[(first, end)) frame ranges of ``text`` (a BVH read from ``path``) that are walking
-    by the module's rule."""
+def walking_stretches(path: str) -> list[tuple[int, int]]:
+    """[(first, end)) frame ranges of the BVH at ``path`` that are walking by the module's
+    rule."""
     motion = read_bvh(path)
     hips = canonical_positions(motion)[:, 0] * UNIT_TO_MM
     second = max(int(round(motion.fps)), 1)
@@ -146,7 +146,7 @@ def main(argv=None):
         output_files.write_bytes(path, data)
         rows.append(f"| `{name}` | `{sha256(data)}` |")
         text = data.decode("ascii").replace("\r\n", "\n")
-        stretches = walking_stretches(text, path)
+        stretches = walking_stretches(path)
         for first, end in stretches:
             out = os.path.join(walk, f"{name[:-4].replace('bvhtools', 'bvhtools_walk')}_{first:05d}.bvh")
             output_files.write_text(out, cut_bvh(text, first, end))

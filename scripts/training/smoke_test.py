@@ -422,8 +422,9 @@ def mirror_and_body_augmentation(data):
     bones_kept = float(np.abs(body.bone_lengths(turned) - body.bone_lengths(clip.positions)).max())
     step = lambda p: np.linalg.norm(np.diff(p[:, 0], axis=0), axis=-1)
     steps_kept = float(np.abs(step(turned) - step(clip.positions)).max())
-    yaw = lambda p: np.unwrap(np.arctan2(-heading_rotation(p)[:, 0, 2],    # R_y(-yaw)'s row 0
-                                         heading_rotation(p)[:, 0, 0]))
+    def yaw(p):
+        row = heading_rotation(p)[:, 0]                                   # R_y(-yaw)'s row 0
+        return np.unwrap(np.arctan2(-row[:, 2], row[:, 0]))
     gained = (yaw(turned) - yaw(clip.positions)) - (yaw(turned) - yaw(clip.positions))[0]
     turn_err = float(np.degrees(np.abs(gained - rate * np.arange(len(turned))).max()))
     assert bones_kept < 1e-6 and steps_kept < 1e-6 and turn_err < 1e-6, (bones_kept, steps_kept,
